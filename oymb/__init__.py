@@ -1,0 +1,8 @@
+"""oymb: the OYMB replay-memory sampler for Hindsight Experience Replay, with its experiments."""
+
+from oymb.tasks import TASKS, get_task, make_goal_env, register_robo
+
+__version__ = "0.1.0"
+__all__ = ["TASKS", "get_task", "make_goal_env", "__version__"]
+
+register_robo()

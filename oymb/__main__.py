@@ -1,0 +1,5 @@
+import sys
+
+from oymb.cli import main
+
+sys.exit(main())

@@ -1,0 +1,235 @@
+"""Replay memory with Hindsight Experience Replay, one ring per agent (paper section 3, SPEC 3).
+
+All agents of a lockstep run share preallocated arrays with a leading agent axis; each agent
+has its own ring (``pos``, ``size``) and its own two pools of slots: ``real`` (reward-1 tuples
+under the real goal) and ``her`` (reward-1 tuples under a relabelled goal). A slot that the
+ring overwrites leaves its pool, so a pool never holds a stale index.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from oymb.goal_envs import GoalEnv
+
+NO_POOL, REAL, HER = 0, 1, 2
+STRATEGIES = ("final", "future")
+
+
+class Transitions(NamedTuple):
+    """A gathered minibatch, every array with leading axes (agents, batch)."""
+
+    obs: np.ndarray
+    goal: np.ndarray
+    action: np.ndarray
+    reward: np.ndarray
+    next_obs: np.ndarray
+    terminated: np.ndarray
+
+
+class HerReplayMemory:
+    """Preallocated per-agent rings of ``(s, g, a, r, s', terminated)`` tuples with HER.
+
+    Real transitions are added as they happen (:meth:`add`); :meth:`end_episode` stores the
+    episode again under relabelled goals: ``"final"`` uses the achieved goal of the episode's
+    last state (SPEC section 3), ``"future"`` uses ``her_k`` achieved goals drawn from each
+    step's own future (Andrychowicz et al., 2017). Relabelled rewards come from the goal env's
+    ``compute_reward`` and goal-dependent observation features are recomputed for the new goal.
+    A relabelled tuple counts as terminal when it succeeds under its goal or the real one ended
+    the episode. Relabelled copies whose goal equals the real goal are not stored (duplicates).
+    """
+
+    def __init__(
+        self,
+        goal_env: GoalEnv,
+        n_agents: int,
+        capacity: int,
+        max_episode_steps: int,
+        strategy: str = "final",
+        her_k: int = 4,
+    ):
+        if strategy not in STRATEGIES:
+            raise ValueError(f"unknown HER strategy {strategy!r}; expected one of {STRATEGIES}")
+        copies = 1 + (her_k if strategy == "future" else 1)
+        if capacity < copies * max_episode_steps:
+            raise ValueError(
+                f"capacity {capacity} is too small; need at least {copies * max_episode_steps} "
+                f"({copies} copies of a {max_episode_steps}-step episode)"
+            )
+        self.env = goal_env
+        self.strategy, self.her_k = strategy, her_k
+        self.n_agents, self.capacity = n_agents, capacity
+        obs_dim = goal_env.observation_space["observation"].shape[0]
+        goal_dim = goal_env.observation_space["desired_goal"].shape[0]
+        shape = (n_agents, capacity)
+        self.obs = np.zeros((*shape, obs_dim), np.float32)
+        self.next_obs = np.zeros((*shape, obs_dim), np.float32)
+        self.goal = np.zeros((*shape, goal_dim), np.float32)
+        self.action = np.zeros(shape, np.int64)
+        self.reward = np.zeros(shape, np.float32)
+        self.terminated = np.zeros(shape, np.float32)
+        self.pos = np.zeros(n_agents, np.int64)
+        self.size = np.zeros(n_agents, np.int64)
+        # pools: pool[kind][a, :count[kind][a]] are slots; pool_of/pool_at locate a slot.
+        self.pool = {REAL: np.zeros(shape, np.int64), HER: np.zeros(shape, np.int64)}
+        self.count = {REAL: np.zeros(n_agents, np.int64), HER: np.zeros(n_agents, np.int64)}
+        self.pool_of = np.zeros(shape, np.int8)
+        self.pool_at = np.zeros(shape, np.int64)
+        # the running episode of each agent: achieved goals s_0..s_t and the slots of its steps
+        self._episode_achieved: list[list[np.ndarray]] = [[] for _ in range(n_agents)]
+        self._episode_slots: list[list[int]] = [[] for _ in range(n_agents)]
+
+    @property
+    def real_indices(self) -> list[np.ndarray]:
+        """Per agent, the slots of reward-1 tuples under the real goal."""
+        return [self.pool[REAL][a, : self.count[REAL][a]] for a in range(self.n_agents)]
+
+    @property
+    def her_indices(self) -> list[np.ndarray]:
+        """Per agent, the slots of reward-1 tuples under a relabelled goal."""
+        return [self.pool[HER][a, : self.count[HER][a]] for a in range(self.n_agents)]
+
+    def start_episode(self, agent: int, achieved_goal: np.ndarray) -> None:
+        """Begin agent's episode at a state that achieves ``achieved_goal``."""
+        self._episode_achieved[agent] = [np.asarray(achieved_goal, np.float32)]
+        self._episode_slots[agent] = []
+
+    def add(
+        self,
+        agents: np.ndarray,
+        obs: np.ndarray,
+        goal: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        next_obs: np.ndarray,
+        terminated: np.ndarray,
+        next_achieved: np.ndarray,
+    ) -> None:
+        """Store one real transition for each agent in ``agents`` (arrays aligned with it)."""
+        slots = self._claim(agents, np.ones(len(agents), np.int64))
+        self._write(agents, slots, obs, goal, action, reward, next_obs, terminated, REAL)
+        for i, a in enumerate(agents):
+            self._episode_slots[a].append(int(slots[i]))
+            self._episode_achieved[a].append(np.asarray(next_achieved[i], np.float32))
+
+    def end_episode(self, agent: int, rng: np.random.Generator) -> None:
+        """Store agent's finished episode again under relabelled goals (HER)."""
+        slots = np.asarray(self._episode_slots[agent], np.int64)
+        if len(slots) == 0:
+            return
+        achieved = np.stack(self._episode_achieved[agent])  # s_0 .. s_T
+        steps = len(slots)
+        if self.strategy == "final":
+            step_of, goals = np.arange(steps), np.repeat(achieved[-1:], steps, axis=0)
+        else:
+            step_of = np.repeat(np.arange(steps), self.her_k)
+            future = rng.integers(step_of, steps) + 1  # an achieved goal of s_{t+1} .. s_T
+            goals = achieved[future]
+        keep = ~np.all(goals == self.env.desired, axis=-1)
+        step_of, goals = step_of[keep], goals[keep]
+        if len(step_of) == 0:
+            return
+        src = slots[step_of]
+        next_achieved = achieved[step_of + 1]
+        reward = self.env.compute_reward(next_achieved, goals, None).astype(np.float32)
+        obs = self.env.observation_for_goal(self.obs[agent, src], achieved[step_of], goals)
+        next_obs = self.env.observation_for_goal(self.next_obs[agent, src], next_achieved, goals)
+        terminated = np.maximum(self.terminated[agent, src], reward)
+        action = self.action[agent, src]
+        agents = np.full(len(src), agent)
+        new = self._claim(np.array([agent]), np.array([len(src)]))
+        self._write(agents, new, obs, goals, action, reward, next_obs, terminated, HER)
+
+    def _claim(self, agents: np.ndarray, counts: np.ndarray) -> np.ndarray:
+        """Reserve the next ``counts[i]`` ring slots of each agent, evicting what they held."""
+        slots = np.concatenate(
+            [(self.pos[a] + np.arange(n)) % self.capacity for a, n in zip(agents, counts)]
+        )
+        owners = np.repeat(agents, counts)
+        for a, n in zip(agents, counts):
+            if self.size[a] + n > self.capacity:
+                self._evict(a, slots[owners == a])
+            self.pos[a] = (self.pos[a] + n) % self.capacity
+            self.size[a] = min(self.size[a] + n, self.capacity)
+        return slots
+
+    def _evict(self, agent: int, slots: np.ndarray) -> None:
+        for slot in slots[self.pool_of[agent, slots] != NO_POOL]:
+            kind = int(self.pool_of[agent, slot])
+            at, last = self.pool_at[agent, slot], self.count[kind][agent] - 1
+            moved = self.pool[kind][agent, last]
+            self.pool[kind][agent, at] = moved
+            self.pool_at[agent, moved] = at
+            self.count[kind][agent] = last
+            self.pool_of[agent, slot] = NO_POOL
+
+    def _write(self, agents, slots, obs, goal, action, reward, next_obs, terminated, kind):
+        self.obs[agents, slots] = obs
+        self.goal[agents, slots] = goal
+        self.action[agents, slots] = action
+        self.reward[agents, slots] = reward
+        self.next_obs[agents, slots] = next_obs
+        self.terminated[agents, slots] = terminated
+        for a, slot in zip(agents[reward > 0], slots[reward > 0]):
+            self.pool[kind][a, self.count[kind][a]] = slot
+            self.pool_at[a, slot] = self.count[kind][a]
+            self.pool_of[a, slot] = kind
+            self.count[kind][a] += 1
+
+    def gather(self, indices: np.ndarray) -> Transitions:
+        """The tuples at ``indices`` (agents, batch)."""
+        flat = (np.arange(self.n_agents)[:, None] * self.capacity + indices).ravel()
+        shape = indices.shape
+
+        def take(array: np.ndarray) -> np.ndarray:
+            rows = array.reshape(self.n_agents * self.capacity, -1)
+            return np.take(rows, flat, axis=0).reshape(*shape, *array.shape[2:])
+
+        return Transitions(*(take(getattr(self, f)) for f in Transitions._fields))
+
+    def state_dict(self, since: np.ndarray | None = None) -> dict:
+        """The memory's contents; with ``since`` (per-agent sizes already saved), only rows
+        added after them, which is exact while the ring has never wrapped."""
+        wrapped = bool((self.size == self.capacity).any())
+        start = np.zeros(self.n_agents, np.int64) if since is None or wrapped else since
+        rows = {
+            f: [getattr(self, f)[a, start[a] : self.size[a]] for a in range(self.n_agents)]
+            for f in (*Transitions._fields, "pool_of")
+        }
+        state = {
+            "start": start,
+            "rows": rows,
+            "pos": self.pos.copy(),
+            "size": self.size.copy(),
+            "episode_achieved": [list(x) for x in self._episode_achieved],
+            "episode_slots": [list(x) for x in self._episode_slots],
+        }
+        if wrapped:  # eviction has reordered the pools: save them as they are
+            state["pools"] = {k: (self.pool[k].copy(), self.count[k].copy()) for k in (REAL, HER)}
+        return state
+
+    def load_state_dicts(self, states: list[dict]) -> None:
+        """Restore from a full state followed by incremental ones, in the order saved."""
+        for state in states:
+            for f, per_agent in state["rows"].items():
+                for a, rows in enumerate(per_agent):
+                    getattr(self, f)[a, state["start"][a] : state["start"][a] + len(rows)] = rows
+            self.pos[:], self.size[:] = state["pos"], state["size"]
+        last = states[-1]
+        self._episode_achieved = [list(x) for x in last["episode_achieved"]]
+        self._episode_slots = [list(x) for x in last["episode_slots"]]
+        if "pools" in last:
+            for k, (pool, count) in last["pools"].items():
+                self.pool[k][:], self.count[k][:] = pool, count
+        else:  # never wrapped: each pool lists its slots in the order they were added
+            for k in (REAL, HER):
+                for a in range(self.n_agents):
+                    slots = np.flatnonzero(self.pool_of[a, : self.size[a]] == k)
+                    self.pool[k][a, : len(slots)] = slots
+                    self.count[k][a] = len(slots)
+        for k in (REAL, HER):
+            for a in range(self.n_agents):
+                slots = self.pool[k][a, : self.count[k][a]]
+                self.pool_at[a, slots] = np.arange(len(slots))

@@ -1,0 +1,104 @@
+"""Command line: ``python -m oymb train --task NAME ...`` (defaults from the task table)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from oymb.run import Interrupted, JobError, train
+from oymb.tasks import TASKS
+from oymb.trainer import VARIANTS, DivergenceError, TrainConfig
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr and exit status 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be a positive integer")
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be a non-negative integer")
+    return value
+
+
+def number(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if value != value or value in (float("inf"), float("-inf")):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return value
+
+
+def build_parser() -> Parser:
+    parser = Parser(prog="oymb", description="OYMB: HER with the Or-Your-Money-Back sampler.")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    tasks = ", ".join(
+        f"{t.name} ({t.runs} runs x {t.episodes} episodes)" for t in TASKS.values()
+    )
+    p = commands.add_parser(
+        "train",
+        help="train HER and HER+OYMB on one task",
+        description=f"Train every run of a task under HER and HER+OYMB. Tasks: {tasks}. "
+        "Flags left out take the task table's (paper-scale) values. Re-running the same "
+        "command with the same --out resumes from its last checkpoint.",
+    )
+    p.add_argument("--task", required=True, choices=list(TASKS), metavar="NAME",
+                   help=f"one of: {', '.join(TASKS)}")
+    p.add_argument("--runs", type=positive_int, help="runs per variant")
+    p.add_argument("--episodes", type=positive_int, help="episodes per run")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="root seed (default 0)")
+    p.add_argument("--lam", type=number, help="OYMB's initial lambda, in [0, 1]")
+    p.add_argument("--delta", type=number, help="OYMB's per-episode factor on lambda, > 0")
+    p.add_argument("--lam-limit", type=number, help="OYMB's floor (delta < 1) or cap (delta > 1)")
+    p.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
+    p.add_argument("--her-strategy", choices=("final", "future"), default="final")
+    p.add_argument("--her-k", type=positive_int, default=4, help="goals per step for 'future'")
+    p.add_argument("--capacity", type=positive_int, help="memory slots per agent")
+    p.add_argument("--batch-size", type=positive_int, help="minibatch size (default 64)")
+    p.add_argument("--checkpoint-every", type=number, default=120.0, metavar="SECONDS")
+    p.add_argument("--out", type=Path, default=Path("results"), help="output folder")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    config = TrainConfig(
+        task=args.task, runs=args.runs, episodes=args.episodes, seed=args.seed, lam=args.lam,
+        delta=args.delta, lam_limit=args.lam_limit, variants=tuple(args.variants),
+        her_strategy=args.her_strategy, her_k=args.her_k, capacity=args.capacity,
+        batch_size=args.batch_size,
+    )
+    try:
+        config = config.resolve()
+        if args.checkpoint_every <= 0:
+            raise ValueError(f"--checkpoint-every must be > 0 seconds, got {args.checkpoint_every}")
+        train(config, args.out, checkpoint_every=args.checkpoint_every)
+    except (ValueError, JobError) as e:
+        parser.error(str(e))
+    except DivergenceError as e:
+        print(f"oymb: diverged: {e}; the last good checkpoint is kept", file=sys.stderr)
+        return 1
+    except Interrupted as e:
+        print(f"oymb: {e}; run the same command again to resume", file=sys.stderr)
+        return 128 + e.signum
+    return 0

@@ -1,0 +1,156 @@
+"""Goal-env wrappers (SPEC section 2): the gymnasium-robotics / Stable-Baselines3 HER convention.
+
+Each wrapper turns a task's environment into a ``Dict`` observation with keys ``observation``,
+``achieved_goal`` and ``desired_goal``, gives a vectorised ``compute_reward`` (1 on success,
+else 0) and ``observation_for_goal``, which recomputes any goal-dependent observation feature
+for another goal (used by HER relabelling).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from oymb import robo
+
+
+class GoalEnv(gym.Wrapper):
+    """Base of the goal wrappers: subclasses define the goal spaces and the success test."""
+
+    goal_space: spaces.Box
+    desired: np.ndarray
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self.observation_space = spaces.Dict(
+            {
+                "observation": env.observation_space,
+                "achieved_goal": self.goal_space,
+                "desired_goal": self.goal_space,
+            }
+        )
+        self.desired = self.real_goal(env.unwrapped)
+        self.desired.flags.writeable = False
+
+    def real_goal(self, env: gym.Env) -> np.ndarray:
+        """The task's real goal, read off the unwrapped environment."""
+        raise NotImplementedError
+
+    def achieved_goal(self, obs: np.ndarray, terminated: bool) -> np.ndarray:
+        """The goal the current state achieves."""
+        raise NotImplementedError
+
+    def compute_reward(self, achieved_goal, desired_goal, info=None) -> np.ndarray:
+        """Sparse reward, batched over leading axes: 1.0 where the achieved goal meets the goal."""
+        raise NotImplementedError
+
+    def is_success(self, achieved_goal: np.ndarray) -> bool:
+        """Whether one achieved goal meets the real goal: ``compute_reward``'s fast scalar twin."""
+        raise NotImplementedError
+
+    def observation_for_goal(self, obs: np.ndarray, achieved: np.ndarray, goal: np.ndarray):
+        """``obs`` with its goal-dependent features recomputed for ``goal`` (batched)."""
+        return obs
+
+    def _dict(self, obs: np.ndarray, terminated: bool) -> dict[str, np.ndarray]:
+        return {
+            "observation": obs,
+            "achieved_goal": self.achieved_goal(obs, terminated),
+            "desired_goal": self.desired,
+        }
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        return self._dict(obs, False), info
+
+    def step(self, action):
+        obs, _, terminated, truncated, info = self.env.step(action)
+        goal_obs = self._dict(obs, terminated)
+        success = self.is_success(goal_obs["achieved_goal"])
+        info["is_success"] = success
+        return goal_obs, float(success), terminated, truncated, info
+
+
+class RoboGoalEnv(GoalEnv):
+    """Robo: achieved goal = the agent's cell (row, col); success when it equals the goal cell."""
+
+    goal_space = spaces.Box(0.0, float(max(robo.WALLS.shape) - 1), shape=(2,), dtype=np.float32)
+
+    def real_goal(self, env: gym.Env) -> np.ndarray:
+        return env.goal.astype(np.float32)
+
+    def achieved_goal(self, obs: np.ndarray, terminated: bool) -> np.ndarray:
+        return self.unwrapped.cell.astype(np.float32)
+
+    def compute_reward(self, achieved_goal, desired_goal, info=None) -> np.ndarray:
+        same = np.all(np.asarray(achieved_goal) == np.asarray(desired_goal), axis=-1)
+        return same.astype(np.float32)
+
+    def is_success(self, achieved_goal: np.ndarray) -> bool:
+        return bool(achieved_goal[0] == self.desired[0] and achieved_goal[1] == self.desired[1])
+
+    def observation_for_goal(self, obs: np.ndarray, achieved: np.ndarray, goal: np.ndarray):
+        out = np.array(obs, dtype=np.float32, copy=True)
+        out[..., 0] = robo.goal_distance(achieved, goal)
+        return out
+
+
+class MountainCarGoalEnv(GoalEnv):
+    """MountainCar: achieved goal = [position]; success when position >= the goal position."""
+
+    goal_space = spaces.Box(-1.2, 0.6, shape=(1,), dtype=np.float32)
+
+    def real_goal(self, env: gym.Env) -> np.ndarray:
+        return np.array([env.goal_position], dtype=np.float32)
+
+    def achieved_goal(self, obs: np.ndarray, terminated: bool) -> np.ndarray:
+        return np.array(obs[:1], dtype=np.float32)
+
+    def compute_reward(self, achieved_goal, desired_goal, info=None) -> np.ndarray:
+        reached = np.asarray(achieved_goal)[..., 0] >= np.asarray(desired_goal)[..., 0]
+        return reached.astype(np.float32)
+
+    def is_success(self, achieved_goal: np.ndarray) -> bool:
+        return bool(achieved_goal[0] >= self.desired[0])
+
+
+LANDER_TOLERANCE = 0.2
+"""Half-width, in LunarLander's normalised units, of a goal's x and y window (the pad's flags)."""
+
+
+class LunarLanderGoalEnv(GoalEnv):
+    """LunarLander: achieved goal = [x, y, landed]; the real goal is [0, 0, 1], the pad at rest.
+
+    ``landed`` is 1 only on the terminal step of a landing (the lander came to rest without a
+    crash, the environment's own +100 outcome), else 0. A goal is met when ``landed`` matches
+    and x and y lie within ``LANDER_TOLERANCE`` of the goal's, so the real goal is met exactly
+    when the episode ends at rest with |x| <= 0.2 (y at rest on the flat pad is about 0).
+    """
+
+    goal_space = spaces.Box(
+        np.array([-2.5, -2.5, 0.0], dtype=np.float32),
+        np.array([2.5, 2.5, 1.0], dtype=np.float32),
+        dtype=np.float32,
+    )
+
+    def real_goal(self, env: gym.Env) -> np.ndarray:
+        return np.array([0.0, 0.0, 1.0], dtype=np.float32)
+
+    def achieved_goal(self, obs: np.ndarray, terminated: bool) -> np.ndarray:
+        lander = self.env.unwrapped
+        landed = terminated and not lander.game_over and not lander.lander.awake
+        return np.array([obs[0], obs[1], float(landed)], dtype=np.float32)
+
+    def compute_reward(self, achieved_goal, desired_goal, info: Any = None) -> np.ndarray:
+        a, d = np.asarray(achieved_goal), np.asarray(desired_goal)
+        near = np.all(np.abs(a[..., :2] - d[..., :2]) <= LANDER_TOLERANCE, axis=-1)
+        return (near & (a[..., 2] == d[..., 2])).astype(np.float32)
+
+    def is_success(self, achieved_goal: np.ndarray) -> bool:
+        x, y, landed = achieved_goal
+        d = self.desired
+        near = abs(x - d[0]) <= LANDER_TOLERANCE and abs(y - d[1]) <= LANDER_TOLERANCE
+        return bool(near and landed == d[2])

@@ -1,0 +1,99 @@
+"""The task table (paper Table 3, SPEC section 4): the one place each task's settings live."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import gymnasium as gym
+
+from oymb.goal_envs import GoalEnv, LunarLanderGoalEnv, MountainCarGoalEnv, RoboGoalEnv
+
+
+@dataclass(frozen=True)
+class DQNSettings:
+    """DQN hyperparameters: the paper's where it gives them, SPEC section 4's defaults otherwise."""
+
+    hidden: tuple[int, ...] = (64, 32)
+    """Hidden layer widths of the dense ReLU network (paper)."""
+    batch_size: int = 64
+    """Minibatch size of the one Adam step per environment step (paper)."""
+    learning_rate: float = 1e-3
+    """Adam learning rate (SPEC default)."""
+    gamma: float = 0.99
+    """Discount factor (SPEC default)."""
+    epsilon_start: float = 1.0
+    """Initial exploration rate (paper)."""
+    epsilon_end: float = 0.01
+    """Final exploration rate, reached at the last episode (paper; annealed over the whole run)."""
+
+
+@dataclass(frozen=True)
+class Task:
+    """One row of the task table."""
+
+    name: str
+    env_id: str
+    """Gymnasium id of the base environment."""
+    wrapper: type[GoalEnv]
+    """The goal-env wrapper that gives the task its goals and sparse reward."""
+    episode_length: int
+    """Time limit in steps (paper section 5.2)."""
+    episodes: int
+    """Training episodes per run (paper)."""
+    runs: int
+    """Independent runs per variant (paper); run i has the same seed under both variants."""
+    lam: float
+    """OYMB's initial share of non-zero-reward tuples per minibatch (paper Table 3)."""
+    delta: float
+    """OYMB's multiplicative change of lambda after each episode (paper Table 3)."""
+    lam_limit: float
+    """OYMB's floor (delta < 1) or cap (delta > 1) on lambda (paper Table 3)."""
+    dqn: DQNSettings = field(default_factory=DQNSettings)
+
+
+TASKS: dict[str, Task] = {
+    t.name: t
+    for t in (
+        Task("lunarlander", "LunarLander-v3", LunarLanderGoalEnv, 1000, 1000, 15, 0.65, 0.996, 0.01),
+        Task("mountaincar", "MountainCar-v0", MountainCarGoalEnv, 250, 250, 10, 0.05, 1.0, 0.05),
+        Task("robo-easy", "oymb/RoboEasy-v0", RoboGoalEnv, 150, 250, 5, 0.25, 1.0, 0.25),
+        Task("robo-medium", "oymb/RoboMedium-v0", RoboGoalEnv, 150, 250, 5, 0.25, 1.0, 0.25),
+        Task("robo-hard", "oymb/RoboHard-v0", RoboGoalEnv, 300, 250, 5, 0.25, 1.0, 0.25),
+    )
+}
+
+ROBO_GOALS: dict[str, str] = {"oymb/RoboEasy-v0": "easy", "oymb/RoboMedium-v0": "medium",
+                              "oymb/RoboHard-v0": "hard"}
+"""Gymnasium ids of the Robo tasks and the goal each one makes live."""
+
+
+def get_task(name: str) -> Task:
+    """The task called ``name``; an unknown name raises ``ValueError`` listing the valid ones."""
+    try:
+        return TASKS[name]
+    except KeyError:
+        raise ValueError(f"unknown task {name!r}; expected one of: {', '.join(TASKS)}") from None
+
+
+def make_goal_env(name: str, render_mode: str | None = None) -> GoalEnv:
+    """Build task ``name`` as a goal env with its time limit (SPEC sections 2 and 4)."""
+    task = get_task(name)
+    env = gym.make(
+        task.env_id,
+        max_episode_steps=task.episode_length,
+        render_mode=render_mode,
+        disable_env_checker=True,
+    )
+    return task.wrapper(env)
+
+
+def register_robo() -> None:
+    """Register the three Robo ids with their time limits from the task table."""
+    for task in TASKS.values():
+        if task.env_id in ROBO_GOALS and task.env_id not in gym.registry:
+            gym.register(
+                id=task.env_id,
+                entry_point="oymb.robo:RoboEnv",
+                kwargs={"goal": ROBO_GOALS[task.env_id]},
+                max_episode_steps=task.episode_length,
+            )

@@ -1,0 +1,349 @@
+"""Train every run of a task, under both variants, in one lockstep loop (SPEC sections 3-4).
+
+Agent ``a`` is one (variant, run) pair. At every lockstep step each unfinished agent acts in
+its own environment, stores the transition, draws a minibatch (uniform for ``her``, OYMB for
+``oymb``) and all agents take one batched Adam step. Each agent has its own episode
+boundaries, epsilon, lambda, target network and random stream, seeded from ``(seed, run)``
+only, so run ``i`` is paired across variants and no agent depends on another.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from oymb.agent import DQNStack
+from oymb.buffer import STRATEGIES, HerReplayMemory
+from oymb.sampler import MultiplicativeSchedule, Schedule, draw
+from oymb.tasks import Task, get_task, make_goal_env
+
+VARIANTS = ("her", "oymb")
+COLUMNS = [
+    "task", "variant", "run", "episode", "steps", "success", "cumulative_successes",
+    "epsilon", "lam", "nonzero_fraction", "real_fraction", "her_fraction", "loss",
+]
+
+
+class DivergenceError(RuntimeError):
+    """A loss or Q-value stopped being finite."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One lockstep training job; ``None`` fields take the task table's value."""
+
+    task: str
+    """Task name, a key of ``oymb.tasks.TASKS``."""
+    runs: int | None = None
+    """Runs per variant."""
+    episodes: int | None = None
+    """Episodes per run."""
+    seed: int = 0
+    """Root seed; run i is seeded from (seed, i) under every variant."""
+    lam: float | None = None
+    """OYMB's initial lambda."""
+    delta: float | None = None
+    """OYMB's per-episode multiplicative change of lambda."""
+    lam_limit: float | None = None
+    """OYMB's floor or cap on lambda."""
+    variants: tuple[str, ...] = VARIANTS
+    """Which variants to train: ``her`` (uniform sampling) and/or ``oymb``."""
+    her_strategy: str = "final"
+    """HER relabelling: ``final`` (the paper) or ``future``."""
+    her_k: int = 4
+    """Relabelled goals per step for the ``future`` strategy."""
+    capacity: int | None = None
+    """Memory slots per agent; default holds the whole run (SPEC section 4)."""
+    batch_size: int | None = None
+    """Minibatch size; default from the task's DQN settings."""
+
+    def resolve(self) -> TrainConfig:
+        """This config with every default filled in from the task table, validated."""
+        task = get_task(self.task)
+        copies = 1 + (self.her_k if self.her_strategy == "future" else 1)
+        episodes = self.episodes if self.episodes is not None else task.episodes
+        resolved = TrainConfig(
+            task=self.task,
+            runs=self.runs if self.runs is not None else task.runs,
+            episodes=episodes,
+            seed=self.seed,
+            lam=self.lam if self.lam is not None else task.lam,
+            delta=self.delta if self.delta is not None else task.delta,
+            lam_limit=self.lam_limit if self.lam_limit is not None else task.lam_limit,
+            variants=tuple(self.variants),
+            her_strategy=self.her_strategy,
+            her_k=self.her_k,
+            capacity=self.capacity or copies * episodes * task.episode_length,
+            batch_size=self.batch_size or task.dqn.batch_size,
+        )
+        resolved.validate()
+        return resolved
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first bad value and what is accepted."""
+        for name in ("runs", "episodes", "capacity", "batch_size", "her_k"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
+        if not self.variants or any(v not in VARIANTS for v in self.variants):
+            raise ValueError(f"variants must be drawn from {VARIANTS}, got {self.variants!r}")
+        if self.her_strategy not in STRATEGIES:
+            raise ValueError(f"her_strategy must be one of {STRATEGIES}, got {self.her_strategy!r}")
+        for name in ("lam", "delta", "lam_limit"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+        self.schedule()
+        if self.batch_size > self.capacity:
+            raise ValueError(
+                f"batch_size {self.batch_size} is larger than the memory capacity {self.capacity}"
+            )
+        copies = 1 + (self.her_k if self.her_strategy == "future" else 1)
+        need = copies * get_task(self.task).episode_length
+        if self.capacity < need:
+            raise ValueError(f"capacity {self.capacity} is too small; need at least {need}")
+
+    def schedule(self) -> Schedule:
+        return MultiplicativeSchedule(self.lam, self.delta, self.lam_limit)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def agent_seed(seed: int, run: int) -> int:
+    """The seed of run ``run`` (the same under every variant: paired runs)."""
+    return int(np.random.SeedSequence([seed, run]).generate_state(1)[0])
+
+
+@dataclass
+class EpisodeStats:
+    """Running sums of one agent's current episode."""
+
+    steps: int = 0
+    loss: float = 0.0
+    nonzero: float = 0.0
+    real: float = 0.0
+    her: float = 0.0
+    actions: list[int] = field(default_factory=list)
+
+
+class LockstepTrainer:
+    """All runs and variants of one task, trained together; see the module docstring."""
+
+    def __init__(self, config: TrainConfig, schedule: Schedule | None = None):
+        self.config = config = config.resolve()
+        self.task: Task = get_task(config.task)
+        self.schedule = schedule or config.schedule()
+        self.agents = [(v, r) for v in config.variants for r in range(config.runs)]
+        n = len(self.agents)
+        seeds = [agent_seed(config.seed, r) for _, r in self.agents]
+        self.envs = [make_goal_env(config.task) for _ in range(n)]
+        probe = self.envs[0]
+        obs_space = probe.observation_space["observation"]
+        goal_space = probe.observation_space["desired_goal"]
+        self.memory = HerReplayMemory(
+            probe, n, config.capacity, self.task.episode_length, config.her_strategy, config.her_k
+        )
+        dqn = self.task.dqn
+        self.dqn = DQNStack(
+            seeds,
+            obs_space.shape[0] + goal_space.shape[0],
+            int(probe.action_space.n),
+            dqn.hidden,
+            dqn.learning_rate,
+            dqn.gamma,
+            np.concatenate([obs_space.low, goal_space.low]),
+            np.concatenate([obs_space.high, goal_space.high]),
+        )
+        self.rngs = [np.random.default_rng(s) for s in seeds]
+        self.is_oymb = np.array([v == "oymb" for v, _ in self.agents])
+        self.lam = np.where(self.is_oymb, self.schedule.initial(), 0.0)
+        self.episode = np.zeros(n, np.int64)
+        self.successes = np.zeros(n, np.int64)
+        self.rows: list[dict] = []
+        self.stats = [EpisodeStats() for _ in range(n)]
+        self.env_states: list[dict] = [{} for _ in range(n)]
+        for a, s in enumerate(seeds):
+            self.envs[a].unwrapped.np_random = np.random.default_rng(s)
+        obs_dim, goal_dim = obs_space.shape[0], goal_space.shape[0]
+        self.obs = np.zeros((n, obs_dim), np.float32)
+        self.goal = np.zeros((n, goal_dim), np.float32)
+        for a in range(n):
+            self._reset(a)
+
+    @property
+    def finished(self) -> np.ndarray:
+        return self.episode >= self.config.episodes
+
+    @property
+    def total_episodes(self) -> int:
+        return len(self.agents) * self.config.episodes
+
+    def epsilon(self, episode: np.ndarray) -> np.ndarray:
+        """Linear from epsilon_start at the first episode to epsilon_end at the last."""
+        d = self.task.dqn
+        frac = np.asarray(episode, float) / max(self.config.episodes - 1, 1)
+        return d.epsilon_start + (d.epsilon_end - d.epsilon_start) * np.minimum(frac, 1.0)
+
+    def _reset(self, a: int) -> None:
+        """Start agent a's next episode, remembering how to replay it after a resume."""
+        self.env_states[a] = self.envs[a].unwrapped.np_random.bit_generator.state
+        self.stats[a] = EpisodeStats()
+        obs, _ = self.envs[a].reset()
+        self.memory.start_episode(a, obs["achieved_goal"])
+        self.obs[a], self.goal[a] = obs["observation"], obs["desired_goal"]
+
+    def _act(self, active: np.ndarray) -> dict[int, int]:
+        inputs = np.concatenate([self.obs, self.goal], axis=1)[:, None, :]
+        q = self.dqn.q_values(inputs)[:, 0, :]
+        bad = np.flatnonzero(active & ~q.isfinite().all(dim=1).numpy())
+        if len(bad):
+            self._diverged(int(bad[0]), "Q-value")
+        greedy = q.argmax(dim=1).numpy()
+        eps = self.epsilon(self.episode)
+        actions = {}
+        for a in np.flatnonzero(active):
+            rng = self.rngs[a]
+            explore = rng.random() < eps[a]
+            actions[a] = int(rng.integers(q.shape[1])) if explore else int(greedy[a])
+        return actions
+
+    def _diverged(self, a: int, what: str) -> None:
+        variant, run = self.agents[a]
+        raise DivergenceError(
+            f"non-finite {what} in task {self.config.task}, variant {variant}, run {run}, "
+            f"episode {int(self.episode[a])}"
+        )
+
+    def step(self) -> list[dict]:
+        """One lockstep step of every unfinished agent; returns the episode rows it completed."""
+        active = ~self.finished
+        actions = self._act(active)
+        agents = np.flatnonzero(active)
+        results = [self.envs[a].step(actions[a]) for a in agents]
+        self.memory.add(
+            agents,
+            self.obs[agents],
+            self.goal[agents],
+            np.array([actions[a] for a in agents]),
+            np.array([r[1] for r in results], np.float32),
+            np.stack([r[0]["observation"] for r in results]),
+            np.array([r[2] for r in results], np.float32),
+            np.stack([r[0]["achieved_goal"] for r in results]),
+        )
+        batch_size = self.config.batch_size
+        uniforms = np.zeros((len(self.agents), batch_size))
+        for a in agents:
+            uniforms[a] = self.rngs[a].random(batch_size)
+        drawn = draw(self.memory, self.lam, uniforms)
+        batch = self.memory.gather(drawn.indices)
+        loss = self.dqn.update(batch, active.astype(np.float32))
+        if not np.isfinite(loss[active]).all():
+            self._diverged(int(agents[~np.isfinite(loss[agents])][0]), "loss")
+        nonzero = (batch.reward > 0).mean(axis=1)
+        done_rows = []
+        ended = []
+        for i, a in enumerate(agents):
+            obs, reward, terminated, truncated, _ = results[i]
+            st = self.stats[a]
+            st.steps += 1
+            st.loss += float(loss[a])
+            st.nonzero += float(nonzero[a])
+            st.real += drawn.n_real[a] / batch_size
+            st.her += drawn.n_her[a] / batch_size
+            st.actions.append(actions[a])
+            self.obs[a] = obs["observation"]
+            if terminated or truncated:
+                ended.append(a)
+                done_rows.append(self._end_episode(a, success=reward == 1.0))
+        if ended:
+            self.dqn.sync_target(np.array(ended))
+        self.rows.extend(done_rows)
+        return done_rows
+
+    def _end_episode(self, a: int, success: bool) -> dict:
+        variant, run = self.agents[a]
+        st = self.stats[a]
+        self.memory.end_episode(a, self.rngs[a])
+        self.successes[a] += int(success)
+        row = {
+            "task": self.config.task,
+            "variant": variant,
+            "run": run,
+            "episode": int(self.episode[a]),
+            "steps": st.steps,
+            "success": int(success),
+            "cumulative_successes": int(self.successes[a]),
+            "epsilon": float(self.epsilon(self.episode[a])),
+            "lam": float(self.lam[a]) if self.is_oymb[a] else float("nan"),
+            "nonzero_fraction": st.nonzero / st.steps,
+            "real_fraction": st.real / st.steps,
+            "her_fraction": st.her / st.steps,
+            "loss": st.loss / st.steps,
+        }
+        self.episode[a] += 1
+        if self.is_oymb[a]:
+            self.lam[a] = self.schedule.next(self.lam[a : a + 1], self.episode[a : a + 1])[0]
+        if not self.finished[a]:
+            self._reset(a)
+        return row
+
+    def run(self, progress=None) -> pd.DataFrame:
+        """Train until every agent has finished its episodes; ``progress`` is a tqdm-like bar."""
+        while not self.finished.all():
+            rows = self.step()
+            if progress is not None and rows:
+                progress.update(len(rows))
+                progress.set_postfix(successes=int(self.successes.sum()), refresh=False)
+        return self.results()
+
+    def results(self) -> pd.DataFrame:
+        """One row per (variant, run, episode) finished so far, in that order."""
+        frame = pd.DataFrame(self.rows, columns=COLUMNS)
+        return frame.sort_values(["variant", "run", "episode"], kind="stable").reset_index(
+            drop=True
+        )
+
+    def state_dict(self, memory_since: np.ndarray | None = None) -> dict:
+        """Everything needed to continue bit for bit, except the memory rows before
+        ``memory_since`` (see :meth:`HerReplayMemory.state_dict`)."""
+        return {
+            "dqn": self.dqn.state_dict(),
+            "memory": self.memory.state_dict(memory_since),
+            "rngs": [r.bit_generator.state for r in self.rngs],
+            "env_states": list(self.env_states),
+            "lam": self.lam.copy(),
+            "episode": self.episode.copy(),
+            "successes": self.successes.copy(),
+            "rows": list(self.rows),
+            "stats": [asdict(s) for s in self.stats],
+            "obs": self.obs.copy(),
+        }
+
+    def load_state_dicts(self, states: list[dict]) -> None:
+        """Continue from saved states (a full one, then incremental ones), replaying each
+        unfinished agent's current episode so its environment is exactly where it was."""
+        last = states[-1]
+        self.dqn.load_state_dict(last["dqn"])
+        self.memory.load_state_dicts([s["memory"] for s in states])
+        for rng, state in zip(self.rngs, last["rngs"]):
+            rng.bit_generator.state = state
+        self.lam[:], self.episode[:], self.successes[:] = last["lam"], last["episode"], last["successes"]
+        self.rows = list(last["rows"])
+        self.stats = [EpisodeStats(**s) for s in last["stats"]]
+        self.env_states = list(last["env_states"])
+        for a, env in enumerate(self.envs):
+            if self.finished[a]:
+                continue
+            env.unwrapped.np_random.bit_generator.state = self.env_states[a]
+            obs, _ = env.reset()
+            for action in self.stats[a].actions:
+                obs, *_ = env.step(action)
+            if not np.array_equal(obs["observation"], last["obs"][a]):
+                raise RuntimeError(f"replaying agent {a}'s episode did not reproduce its state")
+            self.obs[a] = obs["observation"]
