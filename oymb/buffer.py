@@ -108,8 +108,7 @@ class HerReplayMemory:
         next_achieved: np.ndarray,
     ) -> None:
         """Store one real transition for each agent in ``agents`` (arrays aligned with it)."""
-        slots = self._claim(agents, np.ones(len(agents), np.int64))
-        self._write(agents, slots, obs, goal, action, reward, next_obs, terminated, REAL)
+        slots = self.insert(REAL, agents, obs, goal, action, reward, next_obs, terminated)
         for i, a in enumerate(agents):
             self._episode_slots[a].append(int(slots[i]))
             self._episode_achieved[a].append(np.asarray(next_achieved[i], np.float32))
@@ -139,8 +138,18 @@ class HerReplayMemory:
         terminated = np.maximum(self.terminated[agent, src], reward)
         action = self.action[agent, src]
         agents = np.full(len(src), agent)
-        new = self._claim(np.array([agent]), np.array([len(src)]))
-        self._write(agents, new, obs, goals, action, reward, next_obs, terminated, HER)
+        self.insert(HER, agents, obs, goals, action, reward, next_obs, terminated)
+
+    def insert(self, kind: int, agents: np.ndarray, *columns: np.ndarray) -> np.ndarray:
+        """Write tuples (``Transitions`` columns, one row per entry of ``agents``, grouped by
+        agent) into the next ring slots; reward-1 rows join pool ``kind`` (REAL or HER).
+        Returns the slots written."""
+        agents = np.asarray(agents, np.int64)
+        owners, first, counts = np.unique(agents, return_index=True, return_counts=True)
+        order = np.argsort(first)
+        slots = self._claim(owners[order], counts[order])
+        self._write(agents, slots, *columns, kind)
+        return slots
 
     def _claim(self, agents: np.ndarray, counts: np.ndarray) -> np.ndarray:
         """Reserve the next ``counts[i]`` ring slots of each agent, evicting what they held."""

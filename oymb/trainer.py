@@ -135,13 +135,21 @@ class EpisodeStats:
 class LockstepTrainer:
     """All runs and variants of one task, trained together; see the module docstring."""
 
-    def __init__(self, config: TrainConfig, schedule: Schedule | None = None):
+    def __init__(
+        self,
+        config: TrainConfig,
+        schedule: Schedule | None = None,
+        run_seeds: list[int] | None = None,
+    ):
+        """``schedule`` replaces the config's lambda schedule (e.g. Figure 1's manual one);
+        ``run_seeds`` replaces the seeds derived from ``config.seed``, one per run."""
         self.config = config = config.resolve()
         self.task: Task = get_task(config.task)
         self.schedule = schedule or config.schedule()
         self.agents = [(v, r) for v in config.variants for r in range(config.runs)]
         n = len(self.agents)
-        seeds = [agent_seed(config.seed, r) for _, r in self.agents]
+        run_seeds = run_seeds or [agent_seed(config.seed, r) for r in range(config.runs)]
+        seeds = [run_seeds[r] for _, r in self.agents]
         self.envs = [make_goal_env(config.task) for _ in range(n)]
         probe = self.envs[0]
         obs_space = probe.observation_space["observation"]

@@ -1,0 +1,68 @@
+# oymb: `make test` installs, lints and tests (and runs the smoke pipeline);
+# `make reproduce` rebuilds every figure and table of the paper into data/.
+PYTHON ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+SOURCES := $(wildcard oymb/*.py)
+TASKS := lunarlander mountaincar robo-easy robo-medium robo-hard
+PAPERMILL = $(PY) -m papermill --no-progress-bar --log-level WARNING -k python3
+# the smoke pipeline: every notebook, a few short episodes
+SMOKE_TASK_ARGS := -p runs 2 -p episodes 3
+SMOKE_FIGURE1_ARGS := -p episodes 6 -p draws 20 -p schedule_starts "[0, 2, 4]"
+
+.PHONY: setup test lint pytest smoke reproduce bench clean-smoke
+.DELETE_ON_ERROR:
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $@
+
+setup: $(STAMP)
+
+lint: setup
+	$(VENV)/bin/ruff check oymb tests notebooks benchmarks
+
+pytest: setup
+	$(PY) -m pytest -q
+
+test: lint pytest
+	$(MAKE) smoke
+
+bench: setup
+	$(PY) benchmarks/bench_lunarlander.py
+
+# pipeline(ROOT, TASK_ARGS, FIGURE1_ARGS): the rules that build ROOT/{notebooks,results,figures,tables}
+define pipeline
+$(1)/notebooks/task-%.ipynb: notebooks/task.ipynb $(SOURCES) | $(STAMP)
+	mkdir -p $(1)/notebooks $(1)/results $(1)/figures
+	$(PAPERMILL) $$< $$@ -p task $$* -p root $(1) $(2)
+
+$(1)/notebooks/figure1.ipynb: notebooks/figure1.ipynb $(SOURCES) | $(STAMP)
+	mkdir -p $(1)/notebooks $(1)/results $(1)/figures
+	$(PAPERMILL) $$< $$@ -p root $(1) $(3)
+
+$(1)/notebooks/robo.ipynb: notebooks/robo.ipynb $(SOURCES) | $(STAMP)
+	mkdir -p $(1)/notebooks $(1)/figures $(1)/tables
+	$(PAPERMILL) $$< $$@ -p root $(1)
+
+$(1)/notebooks/report.ipynb: notebooks/report.ipynb $(foreach t,$(TASKS),$(1)/notebooks/task-$(t).ipynb) $(SOURCES) | $(STAMP)
+	mkdir -p $(1)/notebooks $(1)/figures $(1)/tables
+	$(PAPERMILL) $$< $$@ -p root $(1)
+
+$(1)/all: $(foreach t,$(TASKS),$(1)/notebooks/task-$(t).ipynb) $(1)/notebooks/figure1.ipynb \
+	$(1)/notebooks/robo.ipynb $(1)/notebooks/report.ipynb
+endef
+
+$(eval $(call pipeline,data,,))
+$(eval $(call pipeline,build/smoke,$(SMOKE_TASK_ARGS),$(SMOKE_FIGURE1_ARGS)))
+
+reproduce: data/all
+smoke: build/smoke/all
+
+.PHONY: data/all build/smoke/all
+
+clean-smoke:
+	rm -rf build/smoke

@@ -1,0 +1,25 @@
+# The same environment as pyproject.toml (python 3.11, the same pins), for conda users:
+#   conda env create -f environment.yml && conda activate oymb && pip install -e . --no-deps
+# tests/test_packaging.py keeps the two in agreement.
+name: oymb
+channels:
+  - conda-forge
+dependencies:
+  - python=3.11
+  - pip
+  - pip:
+      - "torch==2.13.0"
+      - "gymnasium[box2d]==1.4.0"
+      - "numpy==2.4.6"
+      - "pandas==3.1.2"
+      - "matplotlib==3.11.2"
+      - "seaborn==0.13.2"
+      - "papermill==2.7.0"
+      - "ipykernel==7.4.0"
+      - "jupyter==1.1.1"
+      - "tqdm==4.70.1"
+      - "pytest==9.2.0"
+      - "hypothesis==6.173.2"
+      - "ruff==0.17.7"
+      - "stable-baselines3==2.9.2"
+      - "pyyaml==6.0.4"

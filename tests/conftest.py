@@ -1,0 +1,23 @@
+import numpy as np
+import pytest
+
+from oymb.buffer import HerReplayMemory
+from oymb.tasks import make_goal_env
+
+
+@pytest.fixture(scope="session")
+def robo_env():
+    return make_goal_env("robo-easy")
+
+
+def make_memory(env, n_agents=1, capacity=None, strategy="final", her_k=4) -> HerReplayMemory:
+    length = env.spec.max_episode_steps
+    copies = 1 + (her_k if strategy == "future" else 1)
+    return HerReplayMemory(env, n_agents, capacity or copies * length, length, strategy, her_k)
+
+
+def rows(n: int, reward: np.ndarray, obs_dim=2, goal_dim=2):
+    """n placeholder tuples with the given rewards (their slot number in obs[..., 1])."""
+    obs = np.zeros((n, obs_dim), np.float32)
+    return (obs, np.zeros((n, goal_dim), np.float32), np.zeros(n, np.int64),
+            np.asarray(reward, np.float32), obs.copy(), np.zeros(n, np.float32))

@@ -1,0 +1,93 @@
+"""The five tasks as goal envs (SPEC section 2)."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.envs.box2d.lunar_lander import heuristic
+
+from oymb import robo
+from oymb.tasks import TASKS, make_goal_env
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_goal_env_resets_steps_and_computes_batched_rewards(name):
+    env = make_goal_env(name)
+    obs, _ = env.reset(seed=0)
+    assert set(obs) == {"observation", "achieved_goal", "desired_goal"}
+    assert env.observation_space.contains(obs)
+    achieved = []
+    for _ in range(20):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert reward in (0.0, 1.0)
+        assert reward == env.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+        achieved.append(obs["achieved_goal"])
+        if terminated or truncated:
+            break
+    achieved = np.stack(achieved)
+    batched = env.compute_reward(achieved, np.repeat(obs["desired_goal"][None], len(achieved), 0), {})
+    assert batched.shape == (len(achieved),)
+    # every achieved goal meets itself as a goal: relabelling always yields a success
+    assert (env.compute_reward(achieved, achieved, {}) == 1.0).all()
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_time_limit_is_the_task_episode_length(name):
+    env = make_goal_env(name)
+    assert env.spec.max_episode_steps == TASKS[name].episode_length
+
+
+def test_robo_goal_is_the_cell_and_distance_is_recomputed_for_another_goal():
+    env = make_goal_env("robo-hard")
+    obs, _ = env.reset(seed=0)
+    assert np.array_equal(obs["achieved_goal"], robo.START)
+    assert np.array_equal(obs["desired_goal"], robo.GOALS["hard"])
+    other = np.array([1.0, 7.0], np.float32)
+    moved = env.observation_for_goal(obs["observation"], obs["achieved_goal"], other)
+    assert moved[0] == pytest.approx(6.0)
+    assert moved[1] == obs["observation"][1]  # the LIDAR does not depend on the goal
+
+
+def test_mountaincar_success_is_position_at_least_goal():
+    env = make_goal_env("mountaincar")
+    r = env.compute_reward(np.array([[0.49], [0.5], [0.6]]), np.array([[0.5]] * 3), {})
+    assert r.tolist() == [0.0, 1.0, 1.0]
+
+
+def lander_episodes(policy: str, seeds: range):
+    """(compute_reward at the last step, the real landing outcome) per episode.
+
+    The outcome comes from a plain LunarLander-v3 fed the same seed and actions: at rest
+    (not awake), not crashed, between the flags.
+    """
+    goal_env, plain = make_goal_env("lunarlander"), gym.make("LunarLander-v3")
+    rng = np.random.default_rng(0)
+    pairs = []
+    for seed in seeds:
+        obs, _ = goal_env.reset(seed=seed)
+        raw, _ = plain.reset(seed=seed)
+        while True:
+            action = heuristic(plain.unwrapped, raw) if policy == "heuristic" else rng.integers(4)
+            obs, reward, terminated, truncated, info = goal_env.step(action)
+            raw, _, raw_terminated, _, _ = plain.step(action)
+            assert np.array_equal(obs["observation"], raw)
+            if terminated or truncated:
+                break
+        lander = plain.unwrapped
+        landed = raw_terminated and not lander.game_over and not lander.lander.awake
+        real = landed and abs(raw[0]) <= 0.2
+        computed = goal_env.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+        assert computed == reward
+        pairs.append((bool(computed == 1.0), bool(real)))
+    return pairs
+
+
+def test_lunarlander_reward_agrees_with_the_real_landing_for_the_heuristic():
+    pairs = lander_episodes("heuristic", range(30))
+    assert all(c == r for c, r in pairs)
+    assert sum(r for _, r in pairs) >= 20  # the heuristic mostly lands on the pad
+
+
+def test_lunarlander_reward_agrees_with_the_real_landing_for_random_play():
+    pairs = lander_episodes("random", range(30))
+    assert all(c == r for c, r in pairs)
+    assert not any(r for _, r in pairs)  # random play crashes

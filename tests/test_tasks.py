@@ -1,0 +1,31 @@
+"""The task table, pinned to SPEC section 4 and paper Table 3."""
+
+import pytest
+
+from oymb.tasks import TASKS, get_task, make_goal_env
+
+SPEC = {  # name: (episode length, episodes, runs, lambda, delta, lambda limit)
+    "lunarlander": (1000, 1000, 15, 0.65, 0.996, 0.01),
+    "mountaincar": (250, 250, 10, 0.05, 1, 0.05),
+    "robo-easy": (150, 250, 5, 0.25, 1, 0.25),
+    "robo-medium": (150, 250, 5, 0.25, 1, 0.25),
+    "robo-hard": (300, 250, 5, 0.25, 1, 0.25),
+}
+
+
+def test_task_table_is_the_spec_table():
+    assert list(TASKS) == list(SPEC)
+    for name, row in SPEC.items():
+        t = TASKS[name]
+        assert (t.episode_length, t.episodes, t.runs, t.lam, t.delta, t.lam_limit) == row
+        assert t.dqn.hidden == (64, 32) and t.dqn.batch_size == 64
+        assert (t.dqn.epsilon_start, t.dqn.epsilon_end) == (1.0, 0.01)
+
+
+@pytest.mark.parametrize("lookup", [get_task, make_goal_env])
+def test_unknown_task_lists_the_valid_names(lookup):
+    with pytest.raises(ValueError) as e:
+        lookup("lunar")
+    assert "'lunar'" in str(e.value)
+    for name in TASKS:
+        assert name in str(e.value)
