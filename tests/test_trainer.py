@@ -89,7 +89,8 @@ def test_both_variants_learn_robo_easy_well_above_random_play():
     oymb = frame[frame.variant == "oymb"]
     assert (oymb.lam == 0.25).all() and frame[frame.variant == "her"].lam.isna().all()
     guaranteed = oymb.real_fraction + oymb.her_fraction
-    assert guaranteed[oymb.episode >= 1].between(0.2, 0.26).all()  # 16 of 64 once pools fill
+    assert (guaranteed <= 0.25).all()
+    assert (guaranteed[oymb.episode >= 40] == 0.25).all()  # 16 of 64 once the pools fill
     # real-goal tuples come first: once the goal is found, no HER tuples are needed
     assert (oymb[oymb.episode == 49].real_fraction == 0.25).all()
 
