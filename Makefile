@@ -9,7 +9,7 @@ TASKS := lunarlander mountaincar robo-easy robo-medium robo-hard
 PAPERMILL = $(PY) -m papermill --no-progress-bar --log-level WARNING -k python3
 # the smoke pipeline: every notebook, a few short episodes
 SMOKE_TASK_ARGS := -p runs 2 -p episodes 3
-SMOKE_FIGURE1_ARGS := -p episodes 6 -p draws 20 -p schedule_starts "[0, 2, 4]"
+SMOKE_FIGURE1_ARGS := -p episodes 6 -p draws 20 -y "schedule_starts: [0, 2, 4]"
 
 .PHONY: setup test lint pytest smoke reproduce bench clean-smoke
 .DELETE_ON_ERROR:

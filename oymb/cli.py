@@ -76,6 +76,8 @@ def build_parser() -> Parser:
     p.add_argument("--batch-size", type=positive_int, help="minibatch size (default 64)")
     p.add_argument("--checkpoint-every", type=number, default=120.0, metavar="SECONDS")
     p.add_argument("--out", type=Path, default=Path("results"), help="output folder")
+    p.add_argument("--replace-stale", action="store_true",
+                   help="replace results or a checkpoint in --out from another config or code")
     return parser
 
 
@@ -92,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
         config = config.resolve()
         if args.checkpoint_every <= 0:
             raise ValueError(f"--checkpoint-every must be > 0 seconds, got {args.checkpoint_every}")
-        train(config, args.out, checkpoint_every=args.checkpoint_every)
+        train(config, args.out, checkpoint_every=args.checkpoint_every,
+              replace_stale=args.replace_stale)
     except (ValueError, JobError) as e:
         parser.error(str(e))
     except DivergenceError as e:

@@ -14,6 +14,7 @@ import pickle
 import resource
 import shutil
 import signal
+import sys
 import threading
 import time
 from contextlib import contextmanager
@@ -61,21 +62,25 @@ def check_out_dir(out: Path) -> None:
         raise JobError(f"--out {str(out)!r} is not a writable directory ({e.strerror})") from None
 
 
-def finished_results(config: TrainConfig, out: Path) -> pd.DataFrame | None:
+def finished_results(config: TrainConfig, out: Path, replace_stale: bool) -> pd.DataFrame | None:
     """The results already in ``out`` for exactly this job, or None if there are none.
 
-    Results there from another config or code version are never overwritten.
+    Results there from another config or code version are an error unless ``replace_stale``
+    (then they stay until the new results replace them).
     """
     csv, meta = result_paths(out, config.task)
     if not meta.exists():
         return None
     saved = json.loads(meta.read_text())
-    if {k: saved.get(k) for k in ("config", "code_fingerprint")} != identity(config) or not csv.exists():
+    same = {k: saved.get(k) for k in ("config", "code_fingerprint")} == identity(config)
+    if same and csv.exists():
+        return pd.read_csv(csv)
+    if not replace_stale:
         raise JobError(
             f"{meta} holds results of a different config or code version; "
-            "use another --out or remove those files"
+            "use another --out, remove those files or pass --replace-stale"
         )
-    return pd.read_csv(csv)
+    return None
 
 
 class Checkpoints:
@@ -93,15 +98,19 @@ class Checkpoints:
         self.saved_sizes: np.ndarray | None = None
         self.elapsed = 0.0
 
-    def restore(self, trainer: LockstepTrainer) -> bool:
-        """Load the saved state into ``trainer``; False if there is none."""
+    def restore(self, trainer: LockstepTrainer, replace_stale: bool) -> bool:
+        """Load the saved state into ``trainer``; False if there is none (or, with
+        ``replace_stale``, only one from another config or code version, which is removed)."""
         if not self.manifest.exists():
             return False
         manifest = json.loads(self.manifest.read_text())
+        if manifest["identity"] != self.identity and replace_stale:
+            self.remove()
+            return False
         if manifest["identity"] != self.identity:
             raise JobError(
                 f"checkpoint {self.dir} was made by a different config or code version; "
-                "use the same command and code to resume, or remove it to start afresh"
+                "use the same command and code to resume, or pass --replace-stale to start afresh"
             )
         states = [pickle.loads((self.dir / f).read_bytes()) for f in manifest["files"]]
         trainer.load_state_dicts([s["trainer"] for s in states])
@@ -144,6 +153,16 @@ def deferred_signals():
             signal.signal(s, handler)
 
 
+def log_status(trainer: LockstepTrainer, elapsed: float) -> None:
+    done = len(trainer.rows)
+    print(
+        f"{trainer.config.task}: {done}/{trainer.total_episodes} episodes, "
+        f"{int(trainer.successes.sum())} successes, {elapsed / 60:.1f} min",
+        file=sys.stderr,
+        flush=True,
+    )
+
+
 def train(
     config: TrainConfig,
     out: Path | str,
@@ -151,23 +170,27 @@ def train(
     checkpoint_every: float = 120.0,
     progress: bool | None = None,
     threads: int = 1,
+    log_every: float = 60.0,
+    replace_stale: bool = False,
 ) -> pd.DataFrame:
     """Train ``config`` into ``out``, resuming from a checkpoint there; returns the results.
 
-    ``progress``: show a progress bar (None: only on a terminal). ``threads``: torch's
-    intra-op threads (one is fastest for these small networks).
+    ``progress``: show a progress bar (None: only on a terminal); without one, a status line
+    goes to stderr every ``log_every`` seconds. ``threads``: torch's intra-op threads (one is
+    fastest for these small networks). ``replace_stale``: results or a checkpoint in ``out``
+    from another config or code version are replaced instead of refused.
     """
     config = config.resolve()
     torch.set_num_threads(threads)
     out = Path(out)
     check_out_dir(out)
-    done = finished_results(config, out)
+    done = finished_results(config, out, replace_stale)
     if done is not None:
         return done
     trainer = LockstepTrainer(config)
     checkpoints = Checkpoints(out, config)
-    checkpoints.restore(trainer)
-    started, last_save = time.monotonic(), time.monotonic()
+    checkpoints.restore(trainer, replace_stale)
+    started = last_save = last_log = time.monotonic()
     bar = tqdm(
         total=trainer.total_episodes,
         initial=len(trainer.rows),
@@ -182,6 +205,9 @@ def train(
                 bar.update(len(rows))
                 bar.set_postfix(successes=int(trainer.successes.sum()), refresh=False)
             now = time.monotonic()
+            if bar.disable and now - last_log >= log_every:
+                log_status(trainer, now - started + checkpoints.elapsed)
+                last_log = now
             if caught or now - last_save >= checkpoint_every:
                 checkpoints.save(trainer, checkpoints.elapsed + now - started)
                 last_save = now
