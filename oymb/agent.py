@@ -14,7 +14,6 @@ import torch
 
 from oymb.buffer import Transitions
 
-
 RELU_BACKWARD = torch.ops.aten.threshold_backward
 """ReLU's gradient: zero where the ReLU's output is <= 0 (much faster than a boolean mask)."""
 

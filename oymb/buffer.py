@@ -67,19 +67,21 @@ class HerReplayMemory:
         self.obs = np.zeros((*shape, obs_dim), np.float32)
         self.next_obs = np.zeros((*shape, obs_dim), np.float32)
         self.goal = np.zeros((*shape, goal_dim), np.float32)
-        self.action = np.zeros(shape, np.int64)
+        self.action = np.zeros(shape, np.int16)
         self.reward = np.zeros(shape, np.float32)
         self.terminated = np.zeros(shape, np.float32)
         self.pos = np.zeros(n_agents, np.int64)
         self.size = np.zeros(n_agents, np.int64)
         # pools: pool[kind][a, :count[kind][a]] are slots; pool_of/pool_at locate a slot.
-        self.pool = {REAL: np.zeros(shape, np.int64), HER: np.zeros(shape, np.int64)}
+        self.pool = {REAL: np.zeros(shape, np.int32), HER: np.zeros(shape, np.int32)}
         self.count = {REAL: np.zeros(n_agents, np.int64), HER: np.zeros(n_agents, np.int64)}
         self.pool_of = np.zeros(shape, np.int8)
-        self.pool_at = np.zeros(shape, np.int64)
+        self.pool_at = np.zeros(shape, np.int32)
         # the running episode of each agent: achieved goals s_0..s_t and the slots of its steps
-        self._episode_achieved: list[list[np.ndarray]] = [[] for _ in range(n_agents)]
-        self._episode_slots: list[list[int]] = [[] for _ in range(n_agents)]
+        # real transitions of a running episode fill consecutive ring slots from _episode_start
+        self._episode_start = np.zeros(n_agents, np.int64)
+        self._episode_len = np.zeros(n_agents, np.int64)
+        self._episode_achieved = np.zeros((n_agents, max_episode_steps + 1, goal_dim), np.float32)
 
     @property
     def real_indices(self) -> list[np.ndarray]:
@@ -93,8 +95,9 @@ class HerReplayMemory:
 
     def start_episode(self, agent: int, achieved_goal: np.ndarray) -> None:
         """Begin agent's episode at a state that achieves ``achieved_goal``."""
-        self._episode_achieved[agent] = [np.asarray(achieved_goal, np.float32)]
-        self._episode_slots[agent] = []
+        self._episode_start[agent] = self.pos[agent]
+        self._episode_len[agent] = 0
+        self._episode_achieved[agent, 0] = achieved_goal
 
     def add(
         self,
@@ -108,18 +111,17 @@ class HerReplayMemory:
         next_achieved: np.ndarray,
     ) -> None:
         """Store one real transition for each agent in ``agents`` (arrays aligned with it)."""
-        slots = self.insert(REAL, agents, obs, goal, action, reward, next_obs, terminated)
-        for i, a in enumerate(agents):
-            self._episode_slots[a].append(int(slots[i]))
-            self._episode_achieved[a].append(np.asarray(next_achieved[i], np.float32))
+        self.insert(REAL, agents, obs, goal, action, reward, next_obs, terminated)
+        self._episode_len[agents] += 1
+        self._episode_achieved[agents, self._episode_len[agents]] = next_achieved
 
     def end_episode(self, agent: int, rng: np.random.Generator) -> None:
         """Store agent's finished episode again under relabelled goals (HER)."""
-        slots = np.asarray(self._episode_slots[agent], np.int64)
-        if len(slots) == 0:
+        steps = int(self._episode_len[agent])
+        if steps == 0:
             return
-        achieved = np.stack(self._episode_achieved[agent])  # s_0 .. s_T
-        steps = len(slots)
+        slots = (self._episode_start[agent] + np.arange(steps)) % self.capacity
+        achieved = self._episode_achieved[agent, : steps + 1]  # s_0 .. s_T
         if self.strategy == "final":
             step_of, goals = np.arange(steps), np.repeat(achieved[-1:], steps, axis=0)
         else:
@@ -153,15 +155,16 @@ class HerReplayMemory:
 
     def _claim(self, agents: np.ndarray, counts: np.ndarray) -> np.ndarray:
         """Reserve the next ``counts[i]`` ring slots of each agent, evicting what they held."""
-        slots = np.concatenate(
-            [(self.pos[a] + np.arange(n)) % self.capacity for a, n in zip(agents, counts)]
-        )
-        owners = np.repeat(agents, counts)
-        for a, n in zip(agents, counts):
-            if self.size[a] + n > self.capacity:
-                self._evict(a, slots[owners == a])
-            self.pos[a] = (self.pos[a] + n) % self.capacity
-            self.size[a] = min(self.size[a] + n, self.capacity)
+        if (counts == 1).all():
+            slots = self.pos[agents].copy()
+        else:
+            slots = np.concatenate(
+                [(self.pos[a] + np.arange(n)) % self.capacity for a, n in zip(agents, counts)]
+            )
+        for a in agents[self.size[agents] + counts > self.capacity]:
+            self._evict(a, slots[np.repeat(agents, counts) == a])
+        self.pos[agents] = (self.pos[agents] + counts) % self.capacity
+        self.size[agents] = np.minimum(self.size[agents] + counts, self.capacity)
         return slots
 
     def _evict(self, agent: int, slots: np.ndarray) -> None:
@@ -196,7 +199,15 @@ class HerReplayMemory:
             rows = array.reshape(self.n_agents * self.capacity, -1)
             return np.take(rows, flat, axis=0).reshape(*shape, *array.shape[2:])
 
-        return Transitions(*(take(getattr(self, f)) for f in Transitions._fields))
+        batch = Transitions(*(take(getattr(self, f)) for f in Transitions._fields))
+        return batch._replace(action=batch.action.astype(np.int64))
+
+    @property
+    def bytes_per_slot(self) -> int:
+        """Memory one slot of one agent takes in all the preallocated arrays."""
+        arrays = [getattr(self, f) for f in (*Transitions._fields, "pool_of", "pool_at")]
+        arrays += list(self.pool.values())
+        return sum(a.itemsize * int(np.prod(a.shape[2:])) for a in arrays)
 
     def state_dict(self, since: np.ndarray | None = None) -> dict:
         """The memory's contents; with ``since`` (per-agent sizes already saved), only rows
@@ -212,8 +223,8 @@ class HerReplayMemory:
             "rows": rows,
             "pos": self.pos.copy(),
             "size": self.size.copy(),
-            "episode_achieved": [list(x) for x in self._episode_achieved],
-            "episode_slots": [list(x) for x in self._episode_slots],
+            "episode": (self._episode_start.copy(), self._episode_len.copy(),
+                        self._episode_achieved.copy()),
         }
         if wrapped:  # eviction has reordered the pools: save them as they are
             state["pools"] = {k: (self.pool[k].copy(), self.count[k].copy()) for k in (REAL, HER)}
@@ -227,8 +238,8 @@ class HerReplayMemory:
                     getattr(self, f)[a, state["start"][a] : state["start"][a] + len(rows)] = rows
             self.pos[:], self.size[:] = state["pos"], state["size"]
         last = states[-1]
-        self._episode_achieved = [list(x) for x in last["episode_achieved"]]
-        self._episode_slots = [list(x) for x in last["episode_slots"]]
+        start, length, achieved = last["episode"]
+        self._episode_start[:], self._episode_len[:], self._episode_achieved[:] = start, length, achieved
         if "pools" in last:
             for k, (pool, count) in last["pools"].items():
                 self.pool[k][:], self.count[k][:] = pool, count

@@ -74,6 +74,7 @@ def build_parser() -> Parser:
     p.add_argument("--her-k", type=positive_int, default=4, help="goals per step for 'future'")
     p.add_argument("--capacity", type=positive_int, help="memory slots per agent")
     p.add_argument("--batch-size", type=positive_int, help="minibatch size (default 64)")
+    p.add_argument("--threads", type=positive_int, default=2, help="torch threads (default 2)")
     p.add_argument("--checkpoint-every", type=number, default=120.0, metavar="SECONDS")
     p.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     p.add_argument("--replace-stale", action="store_true",
@@ -94,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
         config = config.resolve()
         if args.checkpoint_every <= 0:
             raise ValueError(f"--checkpoint-every must be > 0 seconds, got {args.checkpoint_every}")
-        train(config, args.out, checkpoint_every=args.checkpoint_every,
+        train(config, args.out, checkpoint_every=args.checkpoint_every, threads=args.threads,
               replace_stale=args.replace_stale)
     except (ValueError, JobError) as e:
         parser.error(str(e))

@@ -34,6 +34,7 @@ class GoalEnv(gym.Wrapper):
         )
         self.desired = self.real_goal(env.unwrapped)
         self.desired.flags.writeable = False
+        self._desired = self.desired.tolist()  # Python floats: is_success runs every step
 
     def real_goal(self, env: gym.Env) -> np.ndarray:
         """The task's real goal, read off the unwrapped environment."""
@@ -68,9 +69,10 @@ class GoalEnv(gym.Wrapper):
 
     def step(self, action):
         obs, _, terminated, truncated, info = self.env.step(action)
-        goal_obs = self._dict(obs, terminated)
-        success = self.is_success(goal_obs["achieved_goal"])
+        achieved = self.achieved_goal(obs, terminated)
+        success = self.is_success(achieved)
         info["is_success"] = success
+        goal_obs = {"observation": obs, "achieved_goal": achieved, "desired_goal": self.desired}
         return goal_obs, float(success), terminated, truncated, info
 
 
@@ -90,7 +92,7 @@ class RoboGoalEnv(GoalEnv):
         return same.astype(np.float32)
 
     def is_success(self, achieved_goal: np.ndarray) -> bool:
-        return bool(achieved_goal[0] == self.desired[0] and achieved_goal[1] == self.desired[1])
+        return achieved_goal.tolist() == self._desired
 
     def observation_for_goal(self, obs: np.ndarray, achieved: np.ndarray, goal: np.ndarray):
         out = np.array(obs, dtype=np.float32, copy=True)
@@ -114,7 +116,7 @@ class MountainCarGoalEnv(GoalEnv):
         return reached.astype(np.float32)
 
     def is_success(self, achieved_goal: np.ndarray) -> bool:
-        return bool(achieved_goal[0] >= self.desired[0])
+        return achieved_goal.item(0) >= self._desired[0]
 
 
 LANDER_TOLERANCE = 0.2
@@ -140,9 +142,9 @@ class LunarLanderGoalEnv(GoalEnv):
         return np.array([0.0, 0.0, 1.0], dtype=np.float32)
 
     def achieved_goal(self, obs: np.ndarray, terminated: bool) -> np.ndarray:
-        lander = self.env.unwrapped
+        lander = self.unwrapped
         landed = terminated and not lander.game_over and not lander.lander.awake
-        return np.array([obs[0], obs[1], float(landed)], dtype=np.float32)
+        return np.array((obs[0], obs[1], landed), dtype=np.float32)
 
     def compute_reward(self, achieved_goal, desired_goal, info: Any = None) -> np.ndarray:
         a, d = np.asarray(achieved_goal), np.asarray(desired_goal)
@@ -150,7 +152,5 @@ class LunarLanderGoalEnv(GoalEnv):
         return (near & (a[..., 2] == d[..., 2])).astype(np.float32)
 
     def is_success(self, achieved_goal: np.ndarray) -> bool:
-        x, y, landed = achieved_goal
-        d = self.desired
-        near = abs(x - d[0]) <= LANDER_TOLERANCE and abs(y - d[1]) <= LANDER_TOLERANCE
-        return bool(near and landed == d[2])
+        (x, y, landed), d = achieved_goal.tolist(), self._desired
+        return abs(x - d[0]) <= LANDER_TOLERANCE and abs(y - d[1]) <= LANDER_TOLERANCE and landed == d[2]

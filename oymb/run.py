@@ -169,16 +169,16 @@ def train(
     *,
     checkpoint_every: float = 120.0,
     progress: bool | None = None,
-    threads: int = 1,
+    threads: int = 2,
     log_every: float = 60.0,
     replace_stale: bool = False,
 ) -> pd.DataFrame:
     """Train ``config`` into ``out``, resuming from a checkpoint there; returns the results.
 
     ``progress``: show a progress bar (None: only on a terminal); without one, a status line
-    goes to stderr every ``log_every`` seconds. ``threads``: torch's intra-op threads (one is
-    fastest for these small networks). ``replace_stale``: results or a checkpoint in ``out``
-    from another config or code version are replaced instead of refused.
+    goes to stderr every ``log_every`` seconds. ``threads``: torch's intra-op threads (two,
+    one per core here, measured fastest for the batched update). ``replace_stale``: results
+    or a checkpoint in ``out`` from another config or code version are replaced, not refused.
     """
     config = config.resolve()
     torch.set_num_threads(threads)

@@ -10,13 +10,14 @@ only, so run ``i`` is paired across variants and no agent depends on another.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import pandas as pd
 
 from oymb.agent import DQNStack
 from oymb.buffer import STRATEGIES, HerReplayMemory
+from oymb.env_group import EnvGroup
 from oymb.sampler import MultiplicativeSchedule, Schedule, draw
 from oymb.tasks import Task, get_task, make_goal_env
 
@@ -76,8 +77,10 @@ class TrainConfig:
             variants=tuple(self.variants),
             her_strategy=self.her_strategy,
             her_k=self.her_k,
-            capacity=self.capacity or copies * episodes * task.episode_length,
-            batch_size=self.batch_size or task.dqn.batch_size,
+            capacity=(
+                self.capacity if self.capacity is not None else copies * episodes * task.episode_length
+            ),
+            batch_size=self.batch_size if self.batch_size is not None else task.dqn.batch_size,
         )
         resolved.validate()
         return resolved
@@ -120,16 +123,8 @@ def agent_seed(seed: int, run: int) -> int:
     return int(np.random.SeedSequence([seed, run]).generate_state(1)[0])
 
 
-@dataclass
-class EpisodeStats:
-    """Running sums of one agent's current episode."""
-
-    steps: int = 0
-    loss: float = 0.0
-    nonzero: float = 0.0
-    real: float = 0.0
-    her: float = 0.0
-    actions: list[int] = field(default_factory=list)
+EPISODE_SUMS = ("loss", "nonzero_fraction", "real_fraction", "her_fraction")
+"""Per-step quantities summed over an episode and reported as its mean."""
 
 
 class LockstepTrainer:
@@ -150,8 +145,8 @@ class LockstepTrainer:
         n = len(self.agents)
         run_seeds = run_seeds or [agent_seed(config.seed, r) for r in range(config.runs)]
         seeds = [run_seeds[r] for _, r in self.agents]
-        self.envs = [make_goal_env(config.task) for _ in range(n)]
-        probe = self.envs[0]
+        self.envs = EnvGroup(config.task, seeds)
+        probe = make_goal_env(config.task)
         obs_space = probe.observation_space["observation"]
         goal_space = probe.observation_space["desired_goal"]
         self.memory = HerReplayMemory(
@@ -174,15 +169,15 @@ class LockstepTrainer:
         self.episode = np.zeros(n, np.int64)
         self.successes = np.zeros(n, np.int64)
         self.rows: list[dict] = []
-        self.stats = [EpisodeStats() for _ in range(n)]
+        # the running episode of each agent: its length, sums and actions (to replay it)
+        self.ep_steps = np.zeros(n, np.int64)
+        self.ep_sums = np.zeros((n, len(EPISODE_SUMS)))
+        self.ep_actions = np.zeros((n, self.task.episode_length), np.int16)
         self.env_states: list[dict] = [{} for _ in range(n)]
-        for a, s in enumerate(seeds):
-            self.envs[a].unwrapped.np_random = np.random.default_rng(s)
-        obs_dim, goal_dim = obs_space.shape[0], goal_space.shape[0]
-        self.obs = np.zeros((n, obs_dim), np.float32)
-        self.goal = np.zeros((n, goal_dim), np.float32)
+        self.obs = np.zeros((n, obs_space.shape[0]), np.float32)
+        self.goal = np.repeat(probe.desired[None], n, axis=0)
         for a in range(n):
-            self._reset(a)
+            self._begin(a, *self.envs.restart(a))
 
     @property
     def finished(self) -> np.ndarray:
@@ -198,27 +193,27 @@ class LockstepTrainer:
         frac = np.asarray(episode, float) / max(self.config.episodes - 1, 1)
         return d.epsilon_start + (d.epsilon_end - d.epsilon_start) * np.minimum(frac, 1.0)
 
-    def _reset(self, a: int) -> None:
-        """Start agent a's next episode, remembering how to replay it after a resume."""
-        self.env_states[a] = self.envs[a].unwrapped.np_random.bit_generator.state
-        self.stats[a] = EpisodeStats()
-        obs, _ = self.envs[a].reset()
-        self.memory.start_episode(a, obs["achieved_goal"])
-        self.obs[a], self.goal[a] = obs["observation"], obs["desired_goal"]
+    def _begin(self, a: int, obs: np.ndarray, achieved: np.ndarray, env_state: dict) -> None:
+        """Start agent a's episode; ``env_state`` (its env's random state before the reset)
+        lets a resume replay the episode."""
+        self.env_states[a] = env_state
+        self.ep_steps[a], self.ep_sums[a] = 0, 0.0
+        self.memory.start_episode(a, achieved)
+        self.obs[a] = obs
 
-    def _act(self, active: np.ndarray) -> dict[int, int]:
+    def _act(self, agents: np.ndarray) -> np.ndarray:
+        """Epsilon-greedy actions of ``agents``, each from its own random stream."""
         inputs = np.concatenate([self.obs, self.goal], axis=1)[:, None, :]
         q = self.dqn.q_values(inputs)[:, 0, :]
-        bad = np.flatnonzero(active & ~q.isfinite().all(dim=1).numpy())
+        bad = np.flatnonzero(~q.isfinite().all(dim=1).numpy()[agents])
         if len(bad):
-            self._diverged(int(bad[0]), "Q-value")
+            self._diverged(int(agents[bad[0]]), "Q-value")
         greedy = q.argmax(dim=1).numpy()
         eps = self.epsilon(self.episode)
-        actions = {}
-        for a in np.flatnonzero(active):
+        actions = np.empty(len(agents), np.int64)
+        for i, a in enumerate(agents):
             rng = self.rngs[a]
-            explore = rng.random() < eps[a]
-            actions[a] = int(rng.integers(q.shape[1])) if explore else int(greedy[a])
+            actions[i] = rng.integers(q.shape[1]) if rng.random() < eps[a] else greedy[a]
         return actions
 
     def _diverged(self, a: int, what: str) -> None:
@@ -231,18 +226,14 @@ class LockstepTrainer:
     def step(self) -> list[dict]:
         """One lockstep step of every unfinished agent; returns the episode rows it completed."""
         active = ~self.finished
-        actions = self._act(active)
         agents = np.flatnonzero(active)
-        results = [self.envs[a].step(actions[a]) for a in agents]
+        actions = self._act(agents)
+        restart = self.episode[agents] < self.config.episodes - 1
+        out = self.envs.step(agents, actions, restart)
+        ended = out.terminated | out.truncated
         self.memory.add(
-            agents,
-            self.obs[agents],
-            self.goal[agents],
-            np.array([actions[a] for a in agents]),
-            np.array([r[1] for r in results], np.float32),
-            np.stack([r[0]["observation"] for r in results]),
-            np.array([r[2] for r in results], np.float32),
-            np.stack([r[0]["achieved_goal"] for r in results]),
+            agents, self.obs[agents], self.goal[agents], actions, out.reward, out.obs,
+            out.terminated.astype(np.float32), out.achieved,
         )
         batch_size = self.config.batch_size
         uniforms = np.zeros((len(self.agents), batch_size))
@@ -251,32 +242,29 @@ class LockstepTrainer:
         drawn = draw(self.memory, self.lam, uniforms)
         batch = self.memory.gather(drawn.indices)
         loss = self.dqn.update(batch, active.astype(np.float32))
-        if not np.isfinite(loss[active]).all():
-            self._diverged(int(agents[~np.isfinite(loss[agents])][0]), "loss")
-        nonzero = (batch.reward > 0).mean(axis=1)
-        done_rows = []
-        ended = []
-        for i, a in enumerate(agents):
-            obs, reward, terminated, truncated, _ = results[i]
-            st = self.stats[a]
-            st.steps += 1
-            st.loss += float(loss[a])
-            st.nonzero += float(nonzero[a])
-            st.real += drawn.n_real[a] / batch_size
-            st.her += drawn.n_her[a] / batch_size
-            st.actions.append(actions[a])
-            self.obs[a] = obs["observation"]
-            if terminated or truncated:
-                ended.append(a)
-                done_rows.append(self._end_episode(a, success=reward == 1.0))
-        if ended:
-            self.dqn.sync_target(np.array(ended))
-        self.rows.extend(done_rows)
-        return done_rows
+        bad = np.flatnonzero(~np.isfinite(loss[agents]))
+        if len(bad):
+            self._diverged(int(agents[bad[0]]), "loss")
+        per_step = np.stack([
+            loss, (batch.reward > 0).mean(axis=1), drawn.n_real / batch_size,
+            drawn.n_her / batch_size,
+        ], axis=1)
+        self.ep_actions[agents, self.ep_steps[agents]] = actions
+        self.ep_steps[agents] += 1
+        self.ep_sums[agents] += per_step[agents]
+        self.obs[agents] = out.obs
+        done = agents[ended]
+        rows = [self._end_episode(a, success=r == 1.0) for a, r in zip(done, out.reward[ended])]
+        if len(done):
+            self.dqn.sync_target(done)
+        for j, begun in out.restarted.items():
+            self._begin(int(agents[j]), *begun)
+        self.rows.extend(rows)
+        return rows
 
     def _end_episode(self, a: int, success: bool) -> dict:
         variant, run = self.agents[a]
-        st = self.stats[a]
+        steps, means = int(self.ep_steps[a]), self.ep_sums[a] / self.ep_steps[a]
         self.memory.end_episode(a, self.rngs[a])
         self.successes[a] += int(success)
         row = {
@@ -284,21 +272,16 @@ class LockstepTrainer:
             "variant": variant,
             "run": run,
             "episode": int(self.episode[a]),
-            "steps": st.steps,
+            "steps": steps,
             "success": int(success),
             "cumulative_successes": int(self.successes[a]),
             "epsilon": float(self.epsilon(self.episode[a])),
             "lam": float(self.lam[a]) if self.is_oymb[a] else float("nan"),
-            "nonzero_fraction": st.nonzero / st.steps,
-            "real_fraction": st.real / st.steps,
-            "her_fraction": st.her / st.steps,
-            "loss": st.loss / st.steps,
+            **{name: float(m) for name, m in zip(EPISODE_SUMS, means)},
         }
         self.episode[a] += 1
         if self.is_oymb[a]:
             self.lam[a] = self.schedule.next(self.lam[a : a + 1], self.episode[a : a + 1])[0]
-        if not self.finished[a]:
-            self._reset(a)
         return row
 
     def run(self, progress=None) -> pd.DataFrame:
@@ -329,7 +312,7 @@ class LockstepTrainer:
             "episode": self.episode.copy(),
             "successes": self.successes.copy(),
             "rows": list(self.rows),
-            "stats": [asdict(s) for s in self.stats],
+            "episode_running": (self.ep_steps.copy(), self.ep_sums.copy(), self.ep_actions.copy()),
             "obs": self.obs.copy(),
         }
 
@@ -343,15 +326,12 @@ class LockstepTrainer:
             rng.bit_generator.state = state
         self.lam[:], self.episode[:], self.successes[:] = last["lam"], last["episode"], last["successes"]
         self.rows = list(last["rows"])
-        self.stats = [EpisodeStats(**s) for s in last["stats"]]
+        steps, sums, actions = last["episode_running"]
+        self.ep_steps[:], self.ep_sums[:], self.ep_actions[:] = steps, sums, actions
         self.env_states = list(last["env_states"])
-        for a, env in enumerate(self.envs):
-            if self.finished[a]:
-                continue
-            env.unwrapped.np_random.bit_generator.state = self.env_states[a]
-            obs, _ = env.reset()
-            for action in self.stats[a].actions:
-                obs, *_ = env.step(action)
-            if not np.array_equal(obs["observation"], last["obs"][a]):
+        for a in np.flatnonzero(~self.finished):
+            actions = self.ep_actions[a, : self.ep_steps[a]]
+            obs = self.envs.replay(a, self.env_states[a], actions)
+            if not np.array_equal(obs, last["obs"][a]):
                 raise RuntimeError(f"replaying agent {a}'s episode did not reproduce its state")
-            self.obs[a] = obs["observation"]
+            self.obs[a] = obs

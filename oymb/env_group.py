@@ -1,0 +1,67 @@
+"""The agents' environments: stepped together, restarted and replayed (for a resume).
+
+Every environment keeps its own random stream (seeded once), so the order in which they
+are stepped or restarted changes no number.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from oymb.tasks import make_goal_env
+
+
+class Stepped(NamedTuple):
+    """The outcome of one step of several environments, row i for the i-th one stepped."""
+
+    obs: np.ndarray
+    achieved: np.ndarray
+    reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    restarted: dict[int, tuple]
+    """Row -> (first observation, first achieved goal, random state before the reset) of
+    the episode that began after that row's episode ended."""
+
+
+class EnvGroup:
+    """Environments of some agents, seeded one each and stepped in this process."""
+
+    def __init__(self, task: str, seeds: list[int]):
+        self.envs = [make_goal_env(task) for _ in seeds]
+        for env, seed in zip(self.envs, seeds):
+            env.unwrapped.np_random = np.random.default_rng(seed)
+
+    def restart(self, i: int) -> tuple:
+        """Begin env i's next episode: (observation, achieved goal, random state before it)."""
+        state = self.envs[i].unwrapped.np_random.bit_generator.state
+        obs, _ = self.envs[i].reset()
+        return obs["observation"], obs["achieved_goal"], state
+
+    def step(self, rows: np.ndarray, actions: np.ndarray, restart: np.ndarray) -> Stepped:
+        """Step envs ``rows``; an env whose episode ends restarts if ``restart`` says so."""
+        results = [self.envs[i].step(int(a)) for i, a in zip(rows, actions)]
+        ended = [r[2] or r[3] for r in results]
+        restarted = {j: self.restart(int(rows[j])) for j in range(len(rows)) if ended[j] and restart[j]}
+        return Stepped(
+            np.stack([r[0]["observation"] for r in results]),
+            np.stack([r[0]["achieved_goal"] for r in results]),
+            np.array([r[1] for r in results], np.float32),
+            np.array([r[2] for r in results]),
+            np.array([r[3] for r in results]),
+            restarted,
+        )
+
+    def replay(self, i: int, state: dict, actions: np.ndarray) -> np.ndarray:
+        """Put env i back where it was: reset from ``state``, replay ``actions``; last obs."""
+        self.envs[i].unwrapped.np_random.bit_generator.state = state
+        obs, _ = self.envs[i].reset()
+        for action in actions:
+            obs, *_ = self.envs[i].step(int(action))
+        return obs["observation"]
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()

@@ -1,0 +1,40 @@
+"""The command line a researcher types (issue: learning core)."""
+
+import json
+import subprocess
+import sys
+
+import pandas as pd
+
+from oymb.tasks import TASKS
+from oymb.trainer import COLUMNS
+
+REQUIRED = ["task", "variant", "run", "episode", "steps", "success", "cumulative_successes",
+            "epsilon", "lam", "nonzero_fraction", "loss"]
+
+
+def test_help_lists_the_tasks():
+    out = subprocess.run([sys.executable, "-m", "oymb", "train", "--help"], capture_output=True,
+                         text=True, check=True).stdout
+    for name in TASKS:
+        assert name in out
+    assert "--lam-limit" in out and "--out" in out
+
+
+def test_train_writes_the_tidy_csv_and_provenance_json(tmp_path):
+    out = tmp_path / "x"
+    subprocess.run([sys.executable, "-m", "oymb", "train", "--task", "robo-easy", "--runs", "2",
+                    "--episodes", "4", "--out", str(out)], check=True, capture_output=True)
+    frame = pd.read_csv(out / "robo-easy.csv")
+    assert set(REQUIRED) <= set(frame.columns) and list(frame.columns) == COLUMNS
+    assert len(frame) == 2 * 2 * 4
+    assert set(frame.variant) == {"her", "oymb"} and set(frame.run) == {0, 1}
+    assert frame.groupby(["variant", "run"]).episode.apply(list).map(lambda e: e == [0, 1, 2, 3]).all()
+    running = frame.groupby(["variant", "run"]).success.cumsum()
+    assert (running == frame.cumulative_successes).all()
+    meta = json.loads((out / "robo-easy.json").read_text())
+    assert meta["config"]["runs"] == 2 and meta["config"]["episodes"] == 4
+    assert meta["config"]["lam"] == 0.25 and meta["config"]["delta"] == 1.0
+    prov = meta["provenance"]
+    assert prov["git_commit"] and prov["versions"]["torch"].startswith("2.13.0")
+    assert {"platform", "cpus"} <= set(prov["machine"]) and meta["wall_time_s"] >= 0
