@@ -1,0 +1,53 @@
+"""The report's computations: final successes, the bootstrap ratio and the verdict rule."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from oymb.paper import CLAIMS, Claim, verdict
+from oymb.report import final_successes, hyperparameter_table, lidar_table, ratio_with_ci, to_markdown
+from oymb.tasks import TASKS
+
+
+def test_final_successes_take_each_runs_last_episode():
+    frame = pd.DataFrame({
+        "task": "t", "variant": ["her"] * 3 + ["oymb"] * 3, "run": 0,
+        "episode": [0, 1, 2] * 2, "cumulative_successes": [0, 1, 1, 1, 2, 3],
+    })
+    assert final_successes(frame).final.tolist() == [1, 3]
+
+
+def test_ratio_and_interval():
+    her, oymb = np.array([10, 12, 8, 10]), np.array([20, 25, 15, 20])
+    ratio, low, high = ratio_with_ci(her, oymb)
+    assert ratio == pytest.approx(2.0)
+    assert low <= ratio <= high and high - low < 0.3  # the pairs are tightly coupled
+    same = ratio_with_ci(her, her)
+    assert same == (1.0, 1.0, 1.0)
+    assert math.isnan(ratio_with_ci(np.zeros(3), np.ones(3))[0])
+
+
+def test_verdict_rule():
+    twice = Claim("over twice as often", 2.0, False)
+    assert verdict(twice, 2.5, 2.1, 3.0) == "reproduced"
+    assert verdict(twice, 2.5, 1.5, 3.0) == "inconclusive"
+    assert verdict(twice, 1.2, 0.9, 1.6) == "not reproduced"
+    tie = Claim("at least as well", 1.0, True)
+    assert verdict(tie, 1.0, 0.8, 1.3) == "reproduced"
+    assert verdict(tie, 0.9, 0.7, 1.1) == "inconclusive"
+    assert verdict(tie, 0.5, 0.3, 0.8) == "not reproduced"
+    assert verdict(twice, float("nan"), float("nan"), float("nan")) == "inconclusive"
+    assert set(CLAIMS) == set(TASKS)
+
+
+def test_tables_read_the_single_sources():
+    table3 = hyperparameter_table()
+    assert table3.set_index("task")["lambda"].to_dict() == {t: v.lam for t, v in TASKS.items()}
+    assert lidar_table().to_dict("list") == {
+        "squares_away": ["1", "2", "3", ">=4"], "reading_low": [10, 31, 81, 151],
+        "reading_high": [30, 80, 150, 300],
+    }
+    md = to_markdown(lidar_table())
+    assert md.splitlines()[0] == "| squares_away | reading_low | reading_high |"
