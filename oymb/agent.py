@@ -86,39 +86,45 @@ class DQNStack:
         with torch.no_grad():
             return self._forward(self.params, torch.from_numpy(inputs))
 
-    def update(self, batch: Transitions, weights: np.ndarray) -> np.ndarray:
-        """One Adam step on every agent's TD loss; ``weights`` 0 leaves an agent's loss out.
+    def update(self, batch: Transitions, agents: np.ndarray) -> np.ndarray:
+        """One Adam step on the TD loss of ``agents`` (``batch`` holds their rows, in order).
 
-        The gradient of the mean-squared TD error is written out by hand (the network is three
-        dense layers), which is several times cheaper than autograd at this size.
+        Only these agents' networks are computed, so a finished agent costs nothing; the
+        others get a zero gradient. The gradient of the mean-squared TD error is written out
+        by hand (three dense layers), several times cheaper than autograd at this size.
         Returns each agent's mean-squared TD error (before the step).
         """
+        index = torch.from_numpy(np.asarray(agents, np.int64))
+        params = [p.index_select(0, index) for p in self.params]
+        target_params = [t.index_select(0, index) for t in self.target]
         obs = torch.from_numpy(np.concatenate([batch.obs, batch.goal], axis=-1))
         next_obs = torch.from_numpy(np.concatenate([batch.next_obs, batch.goal], axis=-1))
         action = torch.from_numpy(batch.action).unsqueeze(-1)
         with torch.no_grad():
-            next_q = self._forward(self.target, next_obs).max(dim=-1).values
+            next_q = self._forward(target_params, next_obs).max(dim=-1).values
             not_done = 1.0 - torch.from_numpy(batch.terminated)
             target = torch.from_numpy(batch.reward) + self.gamma * not_done * next_q
-            inputs, pre = self._activations(obs)
+            inputs, pre = self._activations(params, obs)
             error = pre[-1].gather(-1, action).squeeze(-1) - target
-            scale = torch.from_numpy(weights * (2.0 / error.shape[1])).unsqueeze(-1)
-            grad_out = torch.zeros_like(pre[-1]).scatter_(-1, action, (error * scale).unsqueeze(-1))
+            grad_out = torch.zeros_like(pre[-1]).scatter_(
+                -1, action, (error * (2.0 / error.shape[1])).unsqueeze(-1)
+            )
+            self.flat.grad.zero_()
             for layer in reversed(range(len(pre))):
-                weight = self.params[2 * layer]
-                torch.bmm(inputs[layer].transpose(1, 2), grad_out, out=self.grads[2 * layer])
-                torch.sum(grad_out, dim=1, keepdim=True, out=self.grads[2 * layer + 1])
+                weight_grad = torch.bmm(inputs[layer].transpose(1, 2), grad_out)
+                self.grads[2 * layer].index_copy_(0, index, weight_grad)
+                self.grads[2 * layer + 1].index_copy_(0, index, grad_out.sum(dim=1, keepdim=True))
                 if layer > 0:
-                    grad_out = torch.bmm(grad_out, weight.transpose(1, 2))
+                    grad_out = torch.bmm(grad_out, params[2 * layer].transpose(1, 2))
                     grad_out = RELU_BACKWARD(grad_out, inputs[layer], 0)
             self.optimizer.step()
         return (error**2).mean(dim=1).numpy()
 
-    def _activations(self, x: torch.Tensor) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
-        """Each layer's input and pre-activation on the online network."""
+    def _activations(self, params: list[torch.Tensor], x: torch.Tensor):
+        """Each layer's input and pre-activation."""
         inputs, pre = [(x - self.centre) / self.half_range], []
-        for i in range(0, len(self.params), 2):
-            pre.append(torch.baddbmm(self.params[i + 1], inputs[-1], self.params[i]))
+        for i in range(0, len(params), 2):
+            pre.append(torch.baddbmm(params[i + 1], inputs[-1], params[i]))
             inputs.append(torch.relu(pre[-1]))
         return inputs, pre
 

@@ -190,9 +190,11 @@ class HerReplayMemory:
             self.pool_of[a, slot] = kind
             self.count[kind][a] += 1
 
-    def gather(self, indices: np.ndarray) -> Transitions:
-        """The tuples at ``indices`` (agents, batch)."""
-        flat = (np.arange(self.n_agents)[:, None] * self.capacity + indices).ravel()
+    def gather(self, indices: np.ndarray, agents: np.ndarray | None = None) -> Transitions:
+        """The tuples at ``indices`` (agents, batch): row i from agent ``agents[i]`` (default:
+        every agent in order)."""
+        agents = np.arange(self.n_agents) if agents is None else np.asarray(agents)
+        flat = (agents[:, None] * self.capacity + indices).ravel()
         shape = indices.shape
 
         def take(array: np.ndarray) -> np.ndarray:

@@ -1,15 +1,11 @@
 """The agents' environments: stepped together, restarted and replayed (for a resume).
 
-A group steps in this process (:class:`EnvGroup`) or in a worker process
-(:class:`WorkerEnvGroup`), which lets the trainer learn on one half of its agents while the
-other half's environments step. Every environment keeps its own random stream (seeded once),
-so where and in which order they step changes no number.
+Every environment keeps its own random stream (seeded once), so the order in which they
+are stepped or restarted changes no number.
 """
 
 from __future__ import annotations
 
-import multiprocessing as mp
-import signal
 from typing import NamedTuple
 
 import numpy as np
@@ -37,15 +33,6 @@ class EnvGroup:
         self.envs = [make_goal_env(task) for _ in seeds]
         for env, seed in zip(self.envs, seeds):
             env.unwrapped.np_random = np.random.default_rng(seed)
-        self._sent: tuple | None = None
-
-    def send_step(self, rows: np.ndarray, actions: np.ndarray, restart: np.ndarray) -> None:
-        """Ask for :meth:`step`; :meth:`receive_step` returns its outcome."""
-        self._sent = (rows, actions, restart)
-
-    def receive_step(self) -> Stepped:
-        sent, self._sent = self._sent, None
-        return self.step(*sent)
 
     def restart(self, i: int) -> tuple:
         """Begin env i's next episode: (observation, achieved goal, random state before it)."""
@@ -78,52 +65,3 @@ class EnvGroup:
     def close(self) -> None:
         for env in self.envs:
             env.close()
-
-
-def _serve(conn, task: str, seeds: list[int]) -> None:
-    """A worker's loop: run the group's methods as this process's parent asks."""
-    for sig in (signal.SIGINT, signal.SIGTERM):  # the parent decides when to stop
-        signal.signal(sig, signal.SIG_IGN)
-    group = EnvGroup(task, seeds)
-    while True:
-        try:
-            method, args = conn.recv()
-        except EOFError:  # the parent is gone
-            return
-        if method == "close":
-            return
-        conn.send(getattr(group, method)(*args))
-
-
-class WorkerEnvGroup:
-    """An :class:`EnvGroup` in a worker process: ``send_step`` returns at once and
-    ``receive_step`` waits for the outcome, so the parent can work in between."""
-
-    def __init__(self, task: str, seeds: list[int]):
-        ctx = mp.get_context("fork")
-        self._conn, child = ctx.Pipe()
-        self._process = ctx.Process(target=_serve, args=(child, task, seeds), daemon=True)
-        self._process.start()
-        child.close()
-
-    def _call(self, method: str, *args):
-        self._conn.send((method, args))
-        return self._conn.recv()
-
-    def restart(self, i: int) -> tuple:
-        return self._call("restart", i)
-
-    def send_step(self, rows: np.ndarray, actions: np.ndarray, restart: np.ndarray) -> None:
-        self._conn.send(("step", (rows, actions, restart)))
-
-    def receive_step(self) -> Stepped:
-        return self._conn.recv()
-
-    def replay(self, i: int, state: dict, actions: np.ndarray) -> np.ndarray:
-        return self._call("replay", i, state, actions)
-
-    def close(self) -> None:
-        if self._process.is_alive():
-            self._conn.send(("close", ()))
-            self._process.join(timeout=10)
-        self._conn.close()

@@ -25,11 +25,8 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
-from oymb.pipeline import PipelinedTrainer
 from oymb.results import atomic_write_bytes, code_fingerprint, provenance, write_csv, write_json
 from oymb.trainer import LockstepTrainer, TrainConfig
-
-Trainer = LockstepTrainer | PipelinedTrainer
 
 
 class JobError(Exception):
@@ -86,13 +83,6 @@ def finished_results(config: TrainConfig, out: Path, replace_stale: bool) -> pd.
     return None
 
 
-def is_full(state: dict) -> bool:
-    """Whether a trainer state holds its whole memory (not only rows added since a save)."""
-    if "parts" in state:
-        return all(is_full(part) for part in state["parts"])
-    return not state["memory"]["start"].any()
-
-
 class Checkpoints:
     """Checkpoints of one job: a manifest and the state files it lists, oldest first.
 
@@ -108,7 +98,7 @@ class Checkpoints:
         self.saved_sizes: np.ndarray | None = None
         self.elapsed = 0.0
 
-    def restore(self, trainer: Trainer, replace_stale: bool) -> bool:
+    def restore(self, trainer: LockstepTrainer, replace_stale: bool) -> bool:
         """Load the saved state into ``trainer``; False if there is none (or, with
         ``replace_stale``, only one from another config or code version, which is removed)."""
         if not self.manifest.exists():
@@ -125,14 +115,14 @@ class Checkpoints:
         states = [pickle.loads((self.dir / f).read_bytes()) for f in manifest["files"]]
         trainer.load_state_dicts([s["trainer"] for s in states])
         self.files = manifest["files"]
-        self.saved_sizes = trainer.memory_sizes()
+        self.saved_sizes = trainer.memory.size.copy()
         self.elapsed = states[-1]["elapsed"]
         return True
 
-    def save(self, trainer: Trainer, elapsed: float) -> None:
+    def save(self, trainer: LockstepTrainer, elapsed: float) -> None:
         self.dir.mkdir(exist_ok=True)
         state = {"trainer": trainer.state_dict(self.saved_sizes), "elapsed": elapsed}
-        full = is_full(state["trainer"])
+        full = not state["trainer"]["memory"]["start"].any()
         name = f"state-{len(self.files) if not full else 0:05d}-{time.time_ns()}.pkl"
         atomic_write_bytes(self.dir / name, pickle.dumps(state, protocol=5))
         old, self.files = self.files, ([name] if full else [*self.files, name])
@@ -140,7 +130,7 @@ class Checkpoints:
         atomic_write_bytes(self.manifest, json.dumps(manifest, indent=1).encode())
         for stale in set(old) - set(self.files):
             (self.dir / stale).unlink(missing_ok=True)
-        self.saved_sizes = trainer.memory_sizes()
+        self.saved_sizes = trainer.memory.size.copy()
 
     def remove(self) -> None:
         shutil.rmtree(self.dir, ignore_errors=True)
@@ -163,7 +153,7 @@ def deferred_signals():
             signal.signal(s, handler)
 
 
-def log_status(trainer: Trainer, elapsed: float) -> None:
+def log_status(trainer: LockstepTrainer, elapsed: float) -> None:
     done = len(trainer.rows)
     print(
         f"{trainer.config.task}: {done}/{trainer.total_episodes} episodes, "
@@ -182,7 +172,6 @@ def train(
     threads: int = 2,
     log_every: float = 60.0,
     replace_stale: bool = False,
-    pipelined: bool = True,
 ) -> pd.DataFrame:
     """Train ``config`` into ``out``, resuming from a checkpoint there; returns the results.
 
@@ -190,8 +179,6 @@ def train(
     goes to stderr every ``log_every`` seconds. ``threads``: torch's intra-op threads (two,
     one per core here, measured fastest for the batched update). ``replace_stale``: results
     or a checkpoint in ``out`` from another config or code version are replaced, not refused.
-    ``pipelined``: train with :class:`~oymb.pipeline.PipelinedTrainer` (same numbers up to
-    float rounding, faster on two cores) rather than one in-process ``LockstepTrainer``.
     """
     config = config.resolve()
     torch.set_num_threads(threads)
@@ -200,16 +187,7 @@ def train(
     done = finished_results(config, out, replace_stale)
     if done is not None:
         return done
-    trainer = PipelinedTrainer(config) if pipelined else LockstepTrainer(config)
-    try:
-        return _train(trainer, out, checkpoint_every, progress, log_every, replace_stale)
-    finally:
-        trainer.close()
-
-
-def _train(trainer: Trainer, out: Path, checkpoint_every: float, progress: bool | None,
-           log_every: float, replace_stale: bool) -> pd.DataFrame:
-    config = trainer.config
+    trainer = LockstepTrainer(config)
     checkpoints = Checkpoints(out, config)
     checkpoints.restore(trainer, replace_stale)
     started = last_save = last_log = time.monotonic()

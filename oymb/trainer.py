@@ -17,7 +17,7 @@ import pandas as pd
 
 from oymb.agent import DQNStack
 from oymb.buffer import STRATEGIES, HerReplayMemory
-from oymb.env_group import EnvGroup, WorkerEnvGroup
+from oymb.env_group import EnvGroup
 from oymb.sampler import MultiplicativeSchedule, Schedule, draw
 from oymb.tasks import Task, get_task, make_goal_env
 
@@ -118,12 +118,6 @@ class TrainConfig:
         return asdict(self)
 
 
-def sort_rows(rows: list[dict]) -> pd.DataFrame:
-    """Episode rows as a frame ordered by variant, run and episode."""
-    frame = pd.DataFrame(rows, columns=COLUMNS)
-    return frame.sort_values(["variant", "run", "episode"], kind="stable").reset_index(drop=True)
-
-
 def agent_seed(seed: int, run: int) -> int:
     """The seed of run ``run`` (the same under every variant: paired runs)."""
     return int(np.random.SeedSequence([seed, run]).generate_state(1)[0])
@@ -141,24 +135,17 @@ class LockstepTrainer:
         config: TrainConfig,
         schedule: Schedule | None = None,
         run_seeds: list[int] | None = None,
-        runs: list[int] | None = None,
-        env_worker: bool = False,
     ):
         """``schedule`` replaces the config's lambda schedule (e.g. Figure 1's manual one);
-        ``run_seeds`` replaces the seeds derived from ``config.seed``, one per run; ``runs``
-        trains only these run indices; ``env_worker`` steps the environments in a worker
-        process (see :meth:`send`; call :meth:`close` when done)."""
+        ``run_seeds`` replaces the seeds derived from ``config.seed``, one per run."""
         self.config = config = config.resolve()
         self.task: Task = get_task(config.task)
         self.schedule = schedule or config.schedule()
-        runs = list(range(config.runs)) if runs is None else runs
-        self.agents = [(v, r) for v in config.variants for r in runs]
+        self.agents = [(v, r) for v in config.variants for r in range(config.runs)]
         n = len(self.agents)
         run_seeds = run_seeds or [agent_seed(config.seed, r) for r in range(config.runs)]
         seeds = [run_seeds[r] for _, r in self.agents]
-        self.envs = (WorkerEnvGroup if env_worker else EnvGroup)(config.task, seeds)
-        self.pending: tuple[np.ndarray, np.ndarray] | None = None
-        """(agents, actions) sent to the environments and not yet received."""
+        self.envs = EnvGroup(config.task, seeds)
         probe = make_goal_env(config.task)
         obs_space = probe.observation_space["observation"]
         goal_space = probe.observation_space["desired_goal"]
@@ -238,25 +225,10 @@ class LockstepTrainer:
 
     def step(self) -> list[dict]:
         """One lockstep step of every unfinished agent; returns the episode rows it completed."""
-        self.send()
-        return self.receive()
-
-    def send(self) -> None:
-        """First half of a step: choose the unfinished agents' actions, start their envs."""
         agents = np.flatnonzero(~self.finished)
-        self.pending = (agents, self._act(agents))
-        self._send_pending()
-
-    def _send_pending(self) -> None:
-        agents, actions = self.pending
-        self.envs.send_step(agents, actions, self.episode[agents] < self.config.episodes - 1)
-
-    def receive(self) -> list[dict]:
-        """Second half: store the envs' outcome, learn, end finished episodes; their rows."""
-        (agents, actions), self.pending = self.pending, None
-        active = np.zeros(len(self.agents), bool)
-        active[agents] = True
-        out = self.envs.receive_step()
+        actions = self._act(agents)
+        restart = self.episode[agents] < self.config.episodes - 1
+        out = self.envs.step(agents, actions, restart)
         ended = out.terminated | out.truncated
         self.memory.add(
             agents, self.obs[agents], self.goal[agents], actions, out.reward, out.obs,
@@ -267,18 +239,18 @@ class LockstepTrainer:
         for a in agents:
             uniforms[a] = self.rngs[a].random(batch_size)
         drawn = draw(self.memory, self.lam, uniforms)
-        batch = self.memory.gather(drawn.indices)
-        loss = self.dqn.update(batch, active.astype(np.float32))
-        bad = np.flatnonzero(~np.isfinite(loss[agents]))
+        batch = self.memory.gather(drawn.indices[agents], agents)
+        loss = self.dqn.update(batch, agents)
+        bad = np.flatnonzero(~np.isfinite(loss))
         if len(bad):
             self._diverged(int(agents[bad[0]]), "loss")
         per_step = np.stack([
-            loss, (batch.reward > 0).mean(axis=1), drawn.n_real / batch_size,
-            drawn.n_her / batch_size,
+            loss, (batch.reward > 0).mean(axis=1), drawn.n_real[agents] / batch_size,
+            drawn.n_her[agents] / batch_size,
         ], axis=1)
         self.ep_actions[agents, self.ep_steps[agents]] = actions
         self.ep_steps[agents] += 1
-        self.ep_sums[agents] += per_step[agents]
+        self.ep_sums[agents] += per_step
         self.obs[agents] = out.obs
         done = agents[ended]
         rows = [self._end_episode(a, success=r == 1.0) for a, r in zip(done, out.reward[ended])]
@@ -322,7 +294,10 @@ class LockstepTrainer:
 
     def results(self) -> pd.DataFrame:
         """One row per (variant, run, episode) finished so far, in that order."""
-        return sort_rows(self.rows)
+        frame = pd.DataFrame(self.rows, columns=COLUMNS)
+        return frame.sort_values(["variant", "run", "episode"], kind="stable").reset_index(
+            drop=True
+        )
 
     def state_dict(self, memory_since: np.ndarray | None = None) -> dict:
         """Everything needed to continue bit for bit, except the memory rows before
@@ -338,7 +313,6 @@ class LockstepTrainer:
             "rows": list(self.rows),
             "episode_running": (self.ep_steps.copy(), self.ep_sums.copy(), self.ep_actions.copy()),
             "obs": self.obs.copy(),
-            "pending": self.pending,
         }
 
     def load_state_dicts(self, states: list[dict]) -> None:
@@ -360,15 +334,3 @@ class LockstepTrainer:
             if not np.array_equal(obs, last["obs"][a]):
                 raise RuntimeError(f"replaying agent {a}'s episode did not reproduce its state")
             self.obs[a] = obs
-        self.pending = last["pending"]
-        if self.pending is not None:  # the actions were chosen before the save: send them again
-            self._send_pending()
-
-    def memory_sizes(self) -> np.ndarray:
-        """Tuples stored per agent (what an incremental checkpoint has already saved)."""
-        return self.memory.size.copy()
-
-    def close(self) -> None:
-        """Stop the environment worker, if any."""
-        if isinstance(self.envs, WorkerEnvGroup):
-            self.envs.close()
