@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 SOURCES := $(wildcard oymb/*.py)
 TASKS := lunarlander mountaincar robo-easy robo-medium robo-hard
-PAPERMILL = $(PY) -m papermill --no-progress-bar --log-level WARNING -k python3
+PAPERMILL = $(PY) -m papermill --no-progress-bar --log-output -k python3
 # the smoke pipeline: every notebook, a few short episodes
 SMOKE_TASK_ARGS := -p runs 2 -p episodes 3
 SMOKE_FIGURE1_ARGS := -p episodes 6 -p draws 20 -y "schedule_starts: [0, 2, 4]"
