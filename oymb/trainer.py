@@ -9,6 +9,7 @@ only, so run ``i`` is paired across variants and no agent depends on another.
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import asdict, dataclass
 
@@ -26,6 +27,31 @@ COLUMNS = [
     "task", "variant", "run", "episode", "steps", "success", "cumulative_successes",
     "epsilon", "lam", "nonzero_fraction", "real_fraction", "her_fraction", "loss",
 ]
+
+
+TRIM_EVERY = 1000
+"""Lockstep steps between returns of freed heap memory to the system (see ``trim_heap``)."""
+
+
+def _load_malloc_trim():
+    try:
+        return ctypes.CDLL("libc.so.6").malloc_trim
+    except (OSError, AttributeError):  # not glibc: nothing to trim
+        return None
+
+
+_MALLOC_TRIM = _load_malloc_trim()
+
+
+def trim_heap() -> None:
+    """Hand freed heap memory back to the system (glibc's ``malloc_trim``).
+
+    The update's many short-lived tensors fragment glibc's heap: measured here, a paper-scale
+    LunarLander run's resident memory grew by about 0.2 MB per step without this (and was
+    killed for memory after 16 minutes), and stays flat with it. It changes no number.
+    """
+    if _MALLOC_TRIM is not None:
+        _MALLOC_TRIM(0)
 
 
 class DivergenceError(RuntimeError):
@@ -169,6 +195,7 @@ class LockstepTrainer:
         self.episode = np.zeros(n, np.int64)
         self.successes = np.zeros(n, np.int64)
         self.rows: list[dict] = []
+        self._steps = 0
         # the running episode of each agent: its length, sums and actions (to replay it)
         self.ep_steps = np.zeros(n, np.int64)
         self.ep_sums = np.zeros((n, len(EPISODE_SUMS)))
@@ -259,6 +286,9 @@ class LockstepTrainer:
         for j, begun in out.restarted.items():
             self._begin(int(agents[j]), *begun)
         self.rows.extend(rows)
+        self._steps += 1
+        if self._steps % TRIM_EVERY == 0:
+            trim_heap()
         return rows
 
     def _end_episode(self, a: int, success: bool) -> dict:
