@@ -1,0 +1,32 @@
+"""The committed paper-scale results in data/ agree with what the code computes from them."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from oymb.report import load_results, results_table
+from oymb.tasks import TASKS
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+
+
+def test_every_task_is_committed_at_paper_scale_with_provenance():
+    for name, task in TASKS.items():
+        frame = pd.read_csv(DATA / "results" / f"{name}.csv")
+        meta = json.loads((DATA / "results" / f"{name}.json").read_text())
+        assert meta["config"]["runs"] == task.runs and meta["config"]["episodes"] == task.episodes
+        counts = frame.groupby(["variant", "run"]).episode.nunique()
+        assert set(counts.index.get_level_values(0)) == {"her", "oymb"}
+        assert len(counts) == 2 * task.runs and (counts == task.episodes).all()
+        assert len(meta["provenance"]["git_commit"]) >= 40
+
+
+def test_results_table_agrees_with_the_results_csvs():
+    committed = pd.read_csv(DATA / "tables" / "results.csv")
+    recomputed = results_table(load_results(DATA / "results"))
+    assert list(committed.task) == list(recomputed.task)
+    for column in ("her_final_mean", "oymb_final_mean", "ratio", "ratio_ci_low", "ratio_ci_high"):
+        np.testing.assert_allclose(committed[column], recomputed[column], rtol=1e-8, equal_nan=True)
+    assert list(committed.verdict) == list(recomputed.verdict)
