@@ -13,6 +13,7 @@ DATA = Path(__file__).resolve().parents[1] / "data"
 
 
 def test_every_task_is_committed_at_paper_scale_with_provenance():
+    commits = set()
     for name, task in TASKS.items():
         frame = pd.read_csv(DATA / "results" / f"{name}.csv")
         meta = json.loads((DATA / "results" / f"{name}.json").read_text())
@@ -20,7 +21,10 @@ def test_every_task_is_committed_at_paper_scale_with_provenance():
         counts = frame.groupby(["variant", "run"]).episode.nunique()
         assert set(counts.index.get_level_values(0)) == {"her", "oymb"}
         assert len(counts) == 2 * task.runs and (counts == task.episodes).all()
-        assert len(meta["provenance"]["git_commit"]) >= 40
+        commit = meta["provenance"]["git_commit"]
+        assert len(commit) == 40 and not commit.endswith("-dirty")  # made from a clean commit
+        commits.add(commit)
+    assert len(commits) == 1  # one reproduction, one code version
 
 
 def test_results_table_agrees_with_the_results_csvs():
