@@ -2,6 +2,8 @@
 
 Both train on the same LunarLander goal env with the same network (64, 32), batch 64, one
 update per environment step and HER "final" goals, under the same torch thread setting.
+Timed blocks of the two alternate and the ratio is the median of the per-block ratios: this
+machine's speed drifts by tens of percent within minutes.
 Also states the memory of a paper-scale LunarLander run (30 agents x 1000 episodes).
 Run: make bench  (or python benchmarks/bench_lunarlander.py --help)
 """
@@ -21,33 +23,42 @@ from oymb.trainer import LockstepTrainer, TrainConfig
 GIB = 2**30
 
 
-def ours(runs: int, steps: int, warmup: int) -> tuple[float, LockstepTrainer]:
-    trainer = LockstepTrainer(TrainConfig("lunarlander", runs=runs))
-    for _ in range(warmup):
-        trainer.step()
-    done = 0
-    started = time.perf_counter()
-    for _ in range(steps):
-        done += int((~trainer.finished).sum())
-        trainer.step()
-    return done / (time.perf_counter() - started), trainer
+class Ours:
+    """Our lockstep trainer on paper-scale LunarLander agents, timed in blocks of steps."""
+
+    def __init__(self, runs: int, warmup: int):
+        self.trainer = LockstepTrainer(TrainConfig("lunarlander", runs=runs))
+        for _ in range(warmup):
+            self.trainer.step()
+
+    def rate(self, steps: int) -> float:
+        """Agent-steps per second over the next ``steps`` lockstep steps."""
+        done, started = 0, time.perf_counter()
+        for _ in range(steps):
+            done += int((~self.trainer.finished).sum())
+            self.trainer.step()
+        return done / (time.perf_counter() - started)
 
 
-def stable_baselines3(steps: int, warmup: int) -> float:
-    from stable_baselines3 import DQN, HerReplayBuffer
+class StableBaselines3:
+    """Stable-Baselines3's DQN with its HerReplayBuffer ("final" goals), timed in blocks."""
 
-    env = make_goal_env("lunarlander")
-    model = DQN(
-        "MultiInputPolicy", env, policy_kwargs={"net_arch": [64, 32]}, batch_size=64,
-        train_freq=1, gradient_steps=1, learning_starts=warmup, buffer_size=200_000,
-        replay_buffer_class=HerReplayBuffer,
-        replay_buffer_kwargs={"goal_selection_strategy": "final", "n_sampled_goal": 1},
-        seed=0, verbose=0,
-    )
-    model.learn(warmup + 200)  # HER needs finished episodes before it can sample
-    started = time.perf_counter()
-    model.learn(steps, reset_num_timesteps=False)
-    return steps / (time.perf_counter() - started)
+    def __init__(self, warmup: int):
+        from stable_baselines3 import DQN, HerReplayBuffer
+
+        self.model = DQN(
+            "MultiInputPolicy", make_goal_env("lunarlander"), policy_kwargs={"net_arch": [64, 32]},
+            batch_size=64, train_freq=1, gradient_steps=1, learning_starts=warmup,
+            buffer_size=200_000, replay_buffer_class=HerReplayBuffer,
+            replay_buffer_kwargs={"goal_selection_strategy": "final", "n_sampled_goal": 1},
+            seed=0, verbose=0,
+        )
+        self.model.learn(warmup + 200)  # HER needs finished episodes before it can sample
+
+    def rate(self, steps: int) -> float:
+        started = time.perf_counter()
+        self.model.learn(steps, reset_num_timesteps=False)
+        return steps / (time.perf_counter() - started)
 
 
 def memory_statement(trainer: LockstepTrainer) -> str:
@@ -69,20 +80,25 @@ def memory_statement(trainer: LockstepTrainer) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=15, help="runs per variant (agents = 2x)")
-    parser.add_argument("--steps", type=int, default=1500, help="timed lockstep steps (ours)")
-    parser.add_argument("--sb3-steps", type=int, default=3000, help="timed steps (SB3)")
+    parser.add_argument("--steps", type=int, default=300, help="lockstep steps per block (ours)")
+    parser.add_argument("--sb3-steps", type=int, default=600, help="steps per block (SB3)")
+    parser.add_argument("--blocks", type=int, default=5,
+                        help="timed blocks of each, alternated (this machine's speed drifts)")
     parser.add_argument("--threads", type=int, default=2,
                         help="torch threads for both (default 2, the trainer's default)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     np.random.seed(0)
-    our_rate, trainer = ours(args.runs, args.steps, warmup=200)
-    sb3_rate = stable_baselines3(args.sb3_steps, warmup=1000)
+    ours, sb3 = Ours(args.runs, warmup=200), StableBaselines3(warmup=1000)
+    pairs = np.array([(ours.rate(args.steps), sb3.rate(args.sb3_steps)) for _ in range(args.blocks)])
     print(f"torch threads: {args.threads}")
-    print(f"oymb lockstep trainer ({2 * args.runs} agents): {our_rate:,.0f} agent-steps/s")
-    print(f"stable-baselines3 DQN + HerReplayBuffer (1 agent): {sb3_rate:,.0f} agent-steps/s")
-    print(f"ratio: {our_rate / sb3_rate:.1f}")
-    print(memory_statement(trainer))
+    print(f"oymb lockstep trainer ({2 * args.runs} agents): {np.median(pairs[:, 0]):,.0f} agent-steps/s")
+    print(f"stable-baselines3 DQN + HerReplayBuffer (1 agent): {np.median(pairs[:, 1]):,.0f} agent-steps/s")
+    ratios = pairs[:, 0] / pairs[:, 1]
+    blocks = ", ".join(f"{r:.1f}" for r in ratios)
+    print(f"per-block ratios (each block of ours next to one of SB3's): {blocks}")
+    print(f"ratio: {np.median(ratios):.1f}")
+    print(memory_statement(ours.trainer))
 
 
 if __name__ == "__main__":

@@ -17,6 +17,9 @@ from oymb.buffer import Transitions
 RELU_BACKWARD = torch.ops.aten.threshold_backward
 """ReLU's gradient: zero where the ReLU's output is <= 0 (much faster than a boolean mask)."""
 
+ONLINE, TARGET = 0, 1
+"""Rows of each parameter block: the online network and its target network."""
+
 
 def init_layers(sizes: list[int], seed: int) -> list[torch.Tensor]:
     """One agent's weights and biases, initialised as ``torch.nn.Linear`` does."""
@@ -29,19 +32,23 @@ def init_layers(sizes: list[int], seed: int) -> list[torch.Tensor]:
     return params
 
 
-def _views(flat: torch.Tensor, like: list[torch.Tensor]) -> list[torch.Tensor]:
-    """Views of ``flat`` shaped like ``like``, laid end to end."""
+def _views(flat: torch.Tensor, shapes: list[tuple[int, ...]]) -> list[torch.Tensor]:
+    """Views of ``flat`` with ``shapes``, laid end to end."""
     views, start = [], 0
-    for t in like:
-        views.append(flat[start : start + t.numel()].view(t.shape))
-        start += t.numel()
+    for shape in shapes:
+        size = math.prod(shape)
+        views.append(flat[start : start + size].view(shape))
+        start += size
     return views
 
 
 class DQNStack:
     """``n`` DQNs with dense ReLU layers, their target networks and one Adam over all of them.
 
-    Inputs are scaled to [-1, 1] by ``low``/``high`` (the observation and goal bounds).
+    Each parameter is a block of shape (2, agents, ...): row ``ONLINE`` holds the online
+    networks, row ``TARGET`` their target networks, so one batched product per layer runs
+    both the online forward pass and the target's. Inputs are scaled to [-1, 1] by
+    ``low``/``high`` (the observation and goal bounds).
     """
 
     def __init__(
@@ -57,76 +64,119 @@ class DQNStack:
     ):
         sizes = [in_dim, *hidden, n_actions]
         stacked = [torch.stack(p) for p in zip(*(init_layers(sizes, s) for s in seeds))]
-        # every parameter (and its gradient) is a view into one flat tensor: one Adam kernel
-        self.flat = torch.cat([p.reshape(-1) for p in stacked])
-        self.flat.grad = torch.zeros_like(self.flat)
-        self.params = _views(self.flat, stacked)
-        self.grads = _views(self.flat.grad, stacked)
-        self.target_flat = self.flat.clone()
-        self.target = _views(self.target_flat, stacked)
-        self.optimizer = torch.optim.Adam([self.flat], lr=learning_rate, fused=True)
-        self.gamma = gamma
-        self.centre = torch.as_tensor((high + low) / 2, dtype=torch.float32)
-        self.half_range = torch.as_tensor((high - low) / 2, dtype=torch.float32)
+        self.weights = torch.cat([torch.stack([p, p]).reshape(-1) for p in stacked])
+        self.blocks = _views(self.weights, [(2, *p.shape) for p in stacked])
+        self.params = [block[ONLINE] for block in self.blocks]
+        self.target = [block[TARGET] for block in self.blocks]
+        self.grad_flat = torch.zeros(sum(p.numel() for p in stacked))
+        self.grads = _views(self.grad_flat, [p.shape for p in stacked])
+        for param, grad in zip(self.params, self.grads):
+            param.grad = grad
+        self.optimizer = torch.optim.Adam(self.params, lr=learning_rate, fused=True)
+        self.gamma = np.float32(gamma)
+        self.n_actions = n_actions
+        self.centre = ((high + low) / 2).astype(np.float32)
+        self.half_range = ((high - low) / 2).astype(np.float32)
+        self._tiles: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     @property
     def n_agents(self) -> int:
         return self.params[0].shape[0]
 
-    def _forward(self, params: list[torch.Tensor], x: torch.Tensor) -> torch.Tensor:
-        x = (x - self.centre) / self.half_range
-        for i in range(0, len(params), 2):
-            x = torch.baddbmm(params[i + 1], x, params[i])
-            if i + 2 < len(params):
-                x = torch.relu(x)
-        return x
+    def _scaled(self, x: np.ndarray) -> torch.Tensor:
+        """``x`` (contiguous float32, modified in place) scaled to [-1, 1], as a tensor sharing
+        its memory."""
+        flat = x.reshape(-1)
+        centre, half_range = self._tiled(flat.size // self.centre.size)
+        np.subtract(flat, centre, out=flat)
+        np.divide(flat, half_range, out=flat)
+        return torch.from_numpy(x)
 
-    def q_values(self, inputs: np.ndarray) -> torch.Tensor:
-        """Q-values of each agent for its own inputs, shape (agents, batch, actions)."""
-        with torch.no_grad():
-            return self._forward(self.params, torch.from_numpy(inputs))
+    def _tiled(self, rows: int) -> tuple[np.ndarray, np.ndarray]:
+        """``centre`` and ``half_range`` repeated for ``rows`` inputs: elementwise operations on
+        whole arrays are several times faster than broadcasting over a short last axis."""
+        if rows not in self._tiles:
+            self._tiles[rows] = (np.tile(self.centre, rows), np.tile(self.half_range, rows))
+        return self._tiles[rows]
+
+    @staticmethod
+    def _layers(params: list[torch.Tensor], x: torch.Tensor):
+        """Each layer's input (the scaled ``x``, then the ReLU outputs) and the Q-values."""
+        inputs = [x]
+        for i in range(0, len(params), 2):
+            out = torch.bmm(inputs[-1], params[i]).add_(params[i + 1])
+            if i + 2 == len(params):
+                return inputs, out
+            inputs.append(out.relu_())
+
+    def q_values(self, inputs: np.ndarray) -> np.ndarray:
+        """Q-values of each agent for its own inputs (agents, batch, features): (agents, batch,
+        actions). ``inputs`` must be float32; it is scaled in place."""
+        return self._layers(self.params, self._scaled(inputs))[1].numpy()
 
     def update(self, batch: Transitions, agents: np.ndarray) -> np.ndarray:
-        """One Adam step on the TD loss of ``agents`` (``batch`` holds their rows, in order).
+        """One Adam step on the TD loss of ``agents`` (distinct, ascending; ``batch`` holds their
+        rows, in order).
 
         Only these agents' networks are computed, so a finished agent costs nothing; the
         others get a zero gradient. The gradient of the mean-squared TD error is written out
-        by hand (three dense layers), several times cheaper than autograd at this size.
+        by hand (dense layers), several times cheaper than autograd at this size.
         Returns each agent's mean-squared TD error (before the step).
         """
-        index = torch.from_numpy(np.asarray(agents, np.int64))
-        params = [p.index_select(0, index) for p in self.params]
-        target_params = [t.index_select(0, index) for t in self.target]
-        obs = torch.from_numpy(np.concatenate([batch.obs, batch.goal], axis=-1))
-        next_obs = torch.from_numpy(np.concatenate([batch.next_obs, batch.goal], axis=-1))
-        action = torch.from_numpy(batch.action).unsqueeze(-1)
-        with torch.no_grad():
-            next_q = self._forward(target_params, next_obs).max(dim=-1).values
-            not_done = 1.0 - torch.from_numpy(batch.terminated)
-            target = torch.from_numpy(batch.reward) + self.gamma * not_done * next_q
-            inputs, pre = self._activations(params, obs)
-            error = pre[-1].gather(-1, action).squeeze(-1) - target
-            grad_out = torch.zeros_like(pre[-1]).scatter_(
-                -1, action, (error * (2.0 / error.shape[1])).unsqueeze(-1)
-            )
-            self.flat.grad.zero_()
-            for layer in reversed(range(len(pre))):
-                weight_grad = torch.bmm(inputs[layer].transpose(1, 2), grad_out)
-                self.grads[2 * layer].index_copy_(0, index, weight_grad)
-                self.grads[2 * layer + 1].index_copy_(0, index, grad_out.sum(dim=1, keepdim=True))
-                if layer > 0:
-                    grad_out = torch.bmm(grad_out, params[2 * layer].transpose(1, 2))
-                    grad_out = RELU_BACKWARD(grad_out, inputs[layer], 0)
-            self.optimizer.step()
-        return (error**2).mean(dim=1).numpy()
+        k, batch_size = batch.action.shape
+        every = k == self.n_agents
+        index = None if every else torch.from_numpy(np.asarray(agents, np.int64))
+        blocks = self.blocks if every else [b.index_select(1, index) for b in self.blocks]
+        both = [b.view(2 * k, *b.shape[2:]) for b in blocks]  # online rows, then target rows
+        inputs, q = self._layers(both, self._scaled(self._stack_inputs(batch)))
+        error, grad_out = self._td_error(q.numpy(), batch)
+        if not every:
+            self.grad_flat.zero_()
+        for layer in reversed(range(len(inputs))):
+            layer_in = inputs[layer][:k]
+            w, b = 2 * layer, 2 * layer + 1
+            # with every agent in the batch, gradients are written straight into place
+            w_grad = torch.bmm(layer_in.transpose(1, 2), grad_out, out=self.grads[w] if every else None)
+            b_grad = torch.sum(grad_out, dim=1, keepdim=True, out=self.grads[b] if every else None)
+            if not every:
+                self.grads[w].index_copy_(0, index, w_grad)
+                self.grads[b].index_copy_(0, index, b_grad)
+            if layer > 0:
+                grad_out = torch.bmm(grad_out, both[w][:k].transpose(1, 2))
+                grad_out = RELU_BACKWARD(grad_out, layer_in, 0)
+        self.optimizer.step()
+        return np.einsum("ij,ij->i", error, error) / batch_size
 
-    def _activations(self, params: list[torch.Tensor], x: torch.Tensor):
-        """Each layer's input and pre-activation."""
-        inputs, pre = [(x - self.centre) / self.half_range], []
-        for i in range(0, len(params), 2):
-            pre.append(torch.baddbmm(params[i + 1], inputs[-1], params[i]))
-            inputs.append(torch.relu(pre[-1]))
-        return inputs, pre
+    def _td_error(self, q: np.ndarray, batch: Transitions) -> tuple[np.ndarray, torch.Tensor]:
+        """TD errors Q(s, a) - (r + gamma (1 - terminated) max_a' Q_target(s', a')), (agents,
+        batch), and the mean squared error's gradient with respect to the online Q-values.
+
+        ``q`` holds the online Q-values of ``s`` then the target network's of ``s'``. Written
+        in numpy over single action columns: several times faster than torch's or numpy's
+        reductions over a last axis this short.
+        """
+        k, batch_size = batch.action.shape
+        online, target = q[:k], q[k:]
+        next_q = target[..., 0].copy()
+        for a in range(1, self.n_actions):
+            np.maximum(next_q, target[..., a], out=next_q)
+        td_target = batch.reward + self.gamma * (1.0 - batch.terminated) * next_q
+        chosen = np.arange(k * batch_size) * self.n_actions + batch.action.reshape(-1)
+        error = np.take(online.reshape(-1), chosen).reshape(k, batch_size) - td_target
+        grad_out = np.zeros(online.shape, np.float32)
+        grad_out.reshape(-1)[chosen] = (error * np.float32(2.0 / batch_size)).reshape(-1)
+        return error, torch.from_numpy(grad_out)
+
+    @staticmethod
+    def _stack_inputs(batch: Transitions) -> np.ndarray:
+        """(2 x agents, batch, features): [s, g] for the online pass, then [s', g] for the
+        target's."""
+        obs, goal, next_obs = (torch.from_numpy(f) for f in (batch.obs, batch.goal, batch.next_obs))
+        x = np.empty((2, *obs.shape[:-1], obs.shape[-1] + goal.shape[-1]), np.float32)
+        stacked = torch.from_numpy(x)
+        torch.cat([obs, goal], dim=-1, out=stacked[ONLINE])
+        torch.cat([next_obs, goal], dim=-1, out=stacked[TARGET])
+        return x.reshape(-1, *x.shape[2:])
 
     def sync_target(self, agents: np.ndarray) -> None:
         """Copy the online weights of ``agents`` into their target networks."""
@@ -134,14 +184,19 @@ class DQNStack:
         for target, online in zip(self.target, self.params):
             target[index] = online[index]
 
+    def freeze(self, agents: np.ndarray) -> None:
+        """Stop Adam moving the online weights of ``agents`` (they get zero gradients from now
+        on): with their moment estimates zeroed, Adam's step for them is exactly zero."""
+        index = torch.from_numpy(np.asarray(agents, np.int64))
+        for param in self.params:
+            state = self.optimizer.state.get(param, {})
+            for moment in ("exp_avg", "exp_avg_sq"):
+                if moment in state:
+                    state[moment][index] = 0.0
+
     def state_dict(self) -> dict:
-        return {
-            "params": self.flat.clone(),
-            "target": self.target_flat.clone(),
-            "optimizer": self.optimizer.state_dict(),
-        }
+        return {"weights": self.weights.clone(), "optimizer": self.optimizer.state_dict()}
 
     def load_state_dict(self, state: dict) -> None:
-        self.flat.copy_(state["params"])
-        self.target_flat.copy_(state["target"])
+        self.weights.copy_(state["weights"])
         self.optimizer.load_state_dict(state["optimizer"])

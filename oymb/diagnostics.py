@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from contextlib import closing
+
 import numpy as np
 import pandas as pd
 
+from oymb.buffer import HER, REAL
 from oymb.sampler import Schedule, draw
 from oymb.trainer import LockstepTrainer, TrainConfig
 
@@ -14,7 +17,8 @@ def composition_trace(
 ) -> pd.DataFrame:
     """Train ``config`` with OYMB on ``schedule``; after each agent's episode, draw ``draws``
     minibatches from its memory with its own sampler (OYMB at the episode's lambda, or
-    uniform for HER) and record the mean, min and max share of non-zero rewards.
+    uniform for HER) and record the mean, min and max share of non-zero rewards, with the
+    sizes of its real-goal and HER pools.
 
     The diagnostic draws use their own random stream, so training is as without them.
     """
@@ -22,20 +26,20 @@ def composition_trace(
     rng = np.random.default_rng(seed)
     batch = trainer.config.batch_size
     rows = []
-    while not trainer.finished.all():
-        for row in trainer.step():
-            a = trainer.agents.index((row["variant"], row["run"]))
-            lam = np.zeros(len(trainer.agents))
-            lam[a] = 0.0 if row["variant"] == "her" else row["lam"]
-            shares = np.empty(draws)
-            for i in range(draws):
-                uniforms = np.zeros((len(trainer.agents), batch))
-                uniforms[a] = rng.random(batch)
-                picked = draw(trainer.memory, lam, uniforms).indices[a]
-                shares[i] = (trainer.memory.reward[a, picked] > 0).mean()
-            rows.append({
-                "variant": row["variant"], "run": row["run"], "episode": row["episode"],
-                "lam": row["lam"], "memory_size": int(trainer.memory.size[a]),
-                "mean": shares.mean(), "min": shares.min(), "max": shares.max(),
-            })
+    with closing(trainer):
+        while not trainer.finished.all():
+            for row in trainer.step():
+                a = trainer.agents.index((row["variant"], row["run"]))
+                lam = 0.0 if row["variant"] == "her" else row["lam"]
+                picked = draw(
+                    trainer.memory, np.full(draws, lam), rng.random((draws, batch)), np.full(draws, a)
+                ).indices
+                shares = (trainer.memory.reward[a, picked] > 0).mean(axis=1)
+                rows.append({
+                    "variant": row["variant"], "run": row["run"], "episode": row["episode"],
+                    "lam": row["lam"], "memory_size": int(trainer.memory.size[a]),
+                    "real_pool": int(trainer.memory.count[REAL][a]),
+                    "her_pool": int(trainer.memory.count[HER][a]),
+                    "mean": shares.mean(), "min": shares.min(), "max": shares.max(),
+                })
     return pd.DataFrame(rows).sort_values(["variant", "run", "episode"]).reset_index(drop=True)

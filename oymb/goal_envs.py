@@ -56,24 +56,19 @@ class GoalEnv(gym.Wrapper):
         """``obs`` with its goal-dependent features recomputed for ``goal`` (batched)."""
         return obs
 
-    def _dict(self, obs: np.ndarray, terminated: bool) -> dict[str, np.ndarray]:
-        return {
-            "observation": obs,
-            "achieved_goal": self.achieved_goal(obs, terminated),
-            "desired_goal": self.desired,
-        }
+    def _dict(self, obs: np.ndarray, achieved: np.ndarray) -> dict[str, np.ndarray]:
+        return {"observation": obs, "achieved_goal": achieved, "desired_goal": self.desired}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
-        return self._dict(obs, False), info
+        return self._dict(obs, self.achieved_goal(obs, False)), info
 
     def step(self, action):
         obs, _, terminated, truncated, info = self.env.step(action)
         achieved = self.achieved_goal(obs, terminated)
         success = self.is_success(achieved)
         info["is_success"] = success
-        goal_obs = {"observation": obs, "achieved_goal": achieved, "desired_goal": self.desired}
-        return goal_obs, float(success), terminated, truncated, info
+        return self._dict(obs, achieved), float(success), terminated, truncated, info
 
 
 class RoboGoalEnv(GoalEnv):

@@ -23,8 +23,6 @@ CLAIMS: dict[str, Claim] = {
     "robo-hard": Claim("over four times as often; HER-only diverges", 4.0, False),
 }
 
-FIGURE1_CLAIM = "OYMB holds the batch composition steady on its schedule; vanilla HER varies wildly"
-
 
 def verdict(claim: Claim, ratio: float, low: float, high: float) -> str:
     """``reproduced``, ``not reproduced`` or ``inconclusive`` from a ratio and its 95% CI.

@@ -17,7 +17,7 @@ import signal
 import sys
 import threading
 import time
-from contextlib import contextmanager
+from contextlib import closing, contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -198,7 +198,7 @@ def train(
         unit="episode",
         disable=None if progress is None else not progress,
     )
-    with bar, deferred_signals() as caught:
+    with bar, deferred_signals() as caught, closing(trainer):
         while not trainer.finished.all():
             rows = trainer.step()
             if rows:

@@ -110,34 +110,42 @@ FIGURE1_SCHEDULE = ManualSchedule(starts=(0, 25, 50), values=(0.04, 0.025, 0.055
 """The manual schedule of the paper's Figure 1 (SPEC section 5)."""
 
 
-def composition_counts(lam: np.ndarray, batch_size: int, memory: HerReplayMemory):
+def composition_counts(
+    lam: np.ndarray, batch_size: int, memory: HerReplayMemory, agents: np.ndarray | None = None
+):
     """The paper's box: n = round(B lambda), n_real = min(n, |real|), n_her = n - n_real.
 
+    ``lam`` is aligned with ``agents`` (default: every agent of the memory, in order).
     Rule for a short or empty HER pool: HER draws are with replacement, so a short pool is
     reused; an empty pool hands its n_her draws to the uniform part.
     """
+    agents = slice(None) if agents is None else agents
     n = np.rint(batch_size * np.asarray(lam, float)).astype(np.int64)
-    n_real = np.minimum(n, memory.count[REAL])
-    n_her = np.where(memory.count[HER] > 0, n - n_real, 0)
+    n_real = np.minimum(n, memory.count[REAL][agents])
+    n_her = np.where(memory.count[HER][agents] > 0, n - n_real, 0)
     return n_real, n_her, batch_size - n_real - n_her
 
 
-def draw(memory: HerReplayMemory, lam: np.ndarray, uniforms: np.ndarray) -> Draw:
-    """One OYMB minibatch per agent with per-agent ``lam`` (0 gives vanilla HER's uniform draw).
+def draw(
+    memory: HerReplayMemory, lam: np.ndarray, uniforms: np.ndarray, agents: np.ndarray | None = None
+) -> Draw:
+    """One OYMB minibatch per row of ``uniforms`` with per-row ``lam`` (0 gives vanilla HER's
+    uniform draw); row i draws from agent ``agents[i]``'s memory (default: row i from agent i).
 
-    ``uniforms`` in [0, 1), shape (agents, batch), is the only randomness: position j of an
-    agent's batch maps its uniform into the real pool, the HER pool or the whole memory.
+    ``uniforms`` in [0, 1), shape (rows, batch), is the only randomness: position j of a
+    row's batch maps its uniform into the real pool, the HER pool or the whole memory.
     """
+    rows = np.arange(memory.n_agents) if agents is None else np.asarray(agents)
     batch = uniforms.shape[1]
-    n_real, n_her, n_uniform = composition_counts(lam, batch, memory)
+    n_real, n_her, n_uniform = composition_counts(lam, batch, memory, agents)
     position = np.arange(batch)[None, :]
     is_real = position < n_real[:, None]
     is_her = ~is_real & (position < (n_real + n_her)[:, None])
-    indices = np.floor(uniforms * memory.size[:, None]).astype(np.int64)
+    indices = np.floor(uniforms * memory.size[rows][:, None]).astype(np.int64)
     for kind, chosen in ((REAL, is_real), (HER, is_her)):
         if chosen.any():
-            at = np.floor(uniforms * memory.count[kind][:, None]).astype(np.int64)
-            from_pool = np.take_along_axis(memory.pool[kind], at, axis=1)
+            at = np.floor(uniforms * memory.count[kind][rows][:, None]).astype(np.int64)
+            from_pool = memory.pool[kind][rows[:, None], at]
             indices = np.where(chosen, from_pool, indices)
     return Draw(indices, n_real, n_her, n_uniform)
 

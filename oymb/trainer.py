@@ -228,20 +228,17 @@ class LockstepTrainer:
         self.memory.start_episode(a, achieved)
         self.obs[a] = obs
 
-    def _act(self, agents: np.ndarray) -> np.ndarray:
-        """Epsilon-greedy actions of ``agents``, each from its own random stream."""
+    def _act(self, agents: np.ndarray, uniforms: np.ndarray) -> np.ndarray:
+        """Epsilon-greedy actions of ``agents``: agent a explores when ``uniforms[a, 0]`` is
+        below its epsilon, then takes the action ``uniforms[a, 1]`` picks uniformly."""
         inputs = np.concatenate([self.obs, self.goal], axis=1)[:, None, :]
-        q = self.dqn.q_values(inputs)[:, 0, :]
-        bad = np.flatnonzero(~q.isfinite().all(dim=1).numpy()[agents])
+        q = self.dqn.q_values(inputs)[agents, 0, :]
+        bad = np.flatnonzero(~np.isfinite(q).all(axis=1))
         if len(bad):
             self._diverged(int(agents[bad[0]]), "Q-value")
-        greedy = q.argmax(dim=1).numpy()
-        eps = self.epsilon(self.episode)
-        actions = np.empty(len(agents), np.int64)
-        for i, a in enumerate(agents):
-            rng = self.rngs[a]
-            actions[i] = rng.integers(q.shape[1]) if rng.random() < eps[a] else greedy[a]
-        return actions
+        explore = uniforms[agents, 0] < self.epsilon(self.episode[agents])
+        random_action = np.floor(uniforms[agents, 1] * q.shape[1]).astype(np.int64)
+        return np.where(explore, random_action, q.argmax(axis=1))
 
     def _diverged(self, a: int, what: str) -> None:
         variant, run = self.agents[a]
@@ -253,7 +250,13 @@ class LockstepTrainer:
     def step(self) -> list[dict]:
         """One lockstep step of every unfinished agent; returns the episode rows it completed."""
         agents = np.flatnonzero(~self.finished)
-        actions = self._act(agents)
+        batch_size = self.config.batch_size
+        # each agent's randomness of this step, from its own stream: exploring?, the random
+        # action, then the minibatch's uniforms
+        uniforms = np.zeros((len(self.agents), 2 + batch_size))
+        for a in agents:
+            uniforms[a] = self.rngs[a].random(2 + batch_size)
+        actions = self._act(agents, uniforms)
         restart = self.episode[agents] < self.config.episodes - 1
         out = self.envs.step(agents, actions, restart)
         ended = out.terminated | out.truncated
@@ -261,11 +264,7 @@ class LockstepTrainer:
             agents, self.obs[agents], self.goal[agents], actions, out.reward, out.obs,
             out.terminated.astype(np.float32), out.achieved,
         )
-        batch_size = self.config.batch_size
-        uniforms = np.zeros((len(self.agents), batch_size))
-        for a in agents:
-            uniforms[a] = self.rngs[a].random(batch_size)
-        drawn = draw(self.memory, self.lam, uniforms)
+        drawn = draw(self.memory, self.lam, uniforms[:, 2:])
         batch = self.memory.gather(drawn.indices[agents], agents)
         loss = self.dqn.update(batch, agents)
         bad = np.flatnonzero(~np.isfinite(loss))
@@ -283,6 +282,7 @@ class LockstepTrainer:
         rows = [self._end_episode(a, success=r == 1.0) for a, r in zip(done, out.reward[ended])]
         if len(done):
             self.dqn.sync_target(done)
+            self.dqn.freeze(done[self.finished[done]])
         for j, begun in out.restarted.items():
             self._begin(int(agents[j]), *begun)
         self.rows.extend(rows)
@@ -321,6 +321,10 @@ class LockstepTrainer:
                 progress.update(len(rows))
                 progress.set_postfix(successes=int(self.successes.sum()), refresh=False)
         return self.results()
+
+    def close(self) -> None:
+        """Close the agents' environments."""
+        self.envs.close()
 
     def results(self) -> pd.DataFrame:
         """One row per (variant, run, episode) finished so far, in that order."""

@@ -76,6 +76,19 @@ def test_uniform_sampler_is_oymb_with_lambda_zero(robo_env):
     assert np.array_equal(d.indices[0], np.floor(u[0] * 60).astype(int))
 
 
+def test_rows_drawn_from_chosen_agents_match_each_agents_own_draw(robo_env):
+    memory = make_memory(robo_env, n_agents=3, capacity=300)
+    for agent, (real, her, zeros) in enumerate([(4, 0, 30), (0, 6, 40), (9, 9, 9)]):
+        memory.insert(REAL, np.full(real + zeros, agent), *rows(real + zeros, [1] * real + [0] * zeros))
+        memory.insert(HER, np.full(her, agent), *rows(her, [1] * her))
+    lam, u = np.array([0.3, 0.5, 0.7]), np.random.default_rng(0).random((3, 64))
+    every = draw(memory, lam, u)
+    picked = draw(memory, lam[[2, 0, 2]], u[[2, 0, 2]], agents=np.array([2, 0, 2]))
+    assert np.array_equal(picked.indices, every.indices[[2, 0, 2]])
+    assert np.array_equal(picked.n_real, every.n_real[[2, 0, 2]])
+    assert np.array_equal(picked.n_her, every.n_her[[2, 0, 2]])
+
+
 def test_empty_real_pool_takes_all_guaranteed_draws_from_her(robo_env):
     memory = filled(robo_env, 0, 3, 20)
     d = draw(memory, np.array([0.25]), np.random.default_rng(0).random((1, 64)))

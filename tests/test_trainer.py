@@ -46,6 +46,19 @@ def test_an_agent_alone_and_inside_a_30_agent_batch_agree():
     assert np.array_equal(alone.obs[0], crowd.obs[k])
 
 
+def test_a_finished_agent_keeps_its_weights_while_the_others_train():
+    trainer = LockstepTrainer(TrainConfig("robo-easy", runs=3, episodes=2))
+    while not trainer.finished.any():
+        trainer.step()
+    done = int(np.flatnonzero(trainer.finished)[0])
+    frozen, running = agent_params(trainer, done), int(np.flatnonzero(~trainer.finished)[0])
+    before = agent_params(trainer, running)
+    for _ in range(5):
+        trainer.step()
+    assert all(torch.equal(x, y) for x, y in zip(frozen, agent_params(trainer, done)))
+    assert not all(torch.equal(x, y) for x, y in zip(before, agent_params(trainer, running)))
+
+
 def test_same_seed_same_csv_bytes(tmp_path):
     config = TrainConfig("mountaincar", runs=2, episodes=2)
     train(config, tmp_path / "a", progress=False)
@@ -81,7 +94,7 @@ def random_play_success_rate(episodes: int) -> float:
 def test_both_variants_learn_robo_easy_well_above_random_play():
     random_rate = random_play_success_rate(300)
     assert 0.45 < random_rate < 0.7  # about 57%
-    trainer = LockstepTrainer(TrainConfig("robo-easy", runs=3, episodes=50))
+    trainer = LockstepTrainer(TrainConfig("robo-easy", episodes=50))  # the paper's 5 runs
     frame = trainer.run()
     last = frame[frame.episode >= 40]
     rates = last.groupby("variant").success.mean()
