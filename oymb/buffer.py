@@ -110,8 +110,11 @@ class HerReplayMemory:
         terminated: np.ndarray,
         next_achieved: np.ndarray,
     ) -> None:
-        """Store one real transition for each agent in ``agents`` (arrays aligned with it)."""
-        self.insert(REAL, agents, obs, goal, action, reward, next_obs, terminated)
+        """Store one real transition for each agent in ``agents`` (distinct; arrays aligned
+        with it)."""
+        agents = np.asarray(agents, np.int64)
+        slots = self._claim(agents, np.ones(len(agents), np.int64))
+        self._write(agents, slots, obs, goal, action, reward, next_obs, terminated, REAL)
         self._episode_len[agents] += 1
         self._episode_achieved[agents, self._episode_len[agents]] = next_achieved
 

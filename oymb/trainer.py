@@ -250,6 +250,8 @@ class LockstepTrainer:
     def step(self) -> list[dict]:
         """One lockstep step of every unfinished agent; returns the episode rows it completed."""
         agents = np.flatnonzero(~self.finished)
+        # the agents' rows of per-agent arrays: a slice (no copies) while every agent runs
+        sel = slice(None) if len(agents) == len(self.agents) else agents
         batch_size = self.config.batch_size
         # each agent's randomness of this step, from its own stream: exploring?, the random
         # action, then the minibatch's uniforms
@@ -257,27 +259,27 @@ class LockstepTrainer:
         for a in agents:
             uniforms[a] = self.rngs[a].random(2 + batch_size)
         actions = self._act(agents, uniforms)
-        restart = self.episode[agents] < self.config.episodes - 1
+        restart = self.episode[sel] < self.config.episodes - 1
         out = self.envs.step(agents, actions, restart)
         ended = out.terminated | out.truncated
         self.memory.add(
-            agents, self.obs[agents], self.goal[agents], actions, out.reward, out.obs,
+            agents, self.obs[sel], self.goal[sel], actions, out.reward, out.obs,
             out.terminated.astype(np.float32), out.achieved,
         )
         drawn = draw(self.memory, self.lam, uniforms[:, 2:])
-        batch = self.memory.gather(drawn.indices[agents], agents)
+        batch = self.memory.gather(drawn.indices[sel], agents)
         loss = self.dqn.update(batch, agents)
         bad = np.flatnonzero(~np.isfinite(loss))
         if len(bad):
             self._diverged(int(agents[bad[0]]), "loss")
         per_step = np.stack([
-            loss, (batch.reward > 0).mean(axis=1), drawn.n_real[agents] / batch_size,
-            drawn.n_her[agents] / batch_size,
+            loss, (batch.reward > 0).mean(axis=1), drawn.n_real[sel] / batch_size,
+            drawn.n_her[sel] / batch_size,
         ], axis=1)
-        self.ep_actions[agents, self.ep_steps[agents]] = actions
-        self.ep_steps[agents] += 1
-        self.ep_sums[agents] += per_step
-        self.obs[agents] = out.obs
+        self.ep_actions[agents, self.ep_steps[sel]] = actions
+        self.ep_steps[sel] += 1
+        self.ep_sums[sel] += per_step
+        self.obs[sel] = out.obs
         done = agents[ended]
         rows = [self._end_episode(a, success=r == 1.0) for a, r in zip(done, out.reward[ended])]
         if len(done):
