@@ -8,6 +8,7 @@ so no agent's numbers depend on another's.
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 
 import numpy as np
 import torch
@@ -19,6 +20,23 @@ RELU_BACKWARD = torch.ops.aten.threshold_backward
 
 ONLINE, TARGET = 0, 1
 """Rows of each parameter block: the online network and its target network."""
+
+
+@contextmanager
+def denormals_flushed():
+    """Inside the block, this thread flushes denormal (subnormal) floats to zero.
+
+    Adam's first moments of units that stop getting a gradient decay through the denormal
+    range, where CPU arithmetic is many times slower. The setting is the thread's (it also
+    governs Python's floats), so it is restored on leaving.
+    """
+    tiny = 5e-324
+    was_on = tiny * 1.0 == 0.0
+    torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(was_on)
 
 
 def init_layers(sizes: list[int], seed: int) -> list[torch.Tensor]:
@@ -114,14 +132,16 @@ class DQNStack:
         actions). ``inputs`` must be float32; it is scaled in place."""
         return self._layers(self.params, self._scaled(inputs))[1].numpy()
 
+    @denormals_flushed()
     def update(self, batch: Transitions, agents: np.ndarray) -> np.ndarray:
         """One Adam step on the TD loss of ``agents`` (distinct, ascending; ``batch`` holds their
         rows, in order).
 
         Only these agents' networks are computed, so a finished agent costs nothing; the
         others get a zero gradient. The gradient of the mean-squared TD error is written out
-        by hand (dense layers), several times cheaper than autograd at this size.
-        Returns each agent's mean-squared TD error (before the step).
+        by hand (dense layers), several times cheaper than autograd at this size. Denormal
+        floats are flushed to zero during the update. Returns each agent's mean-squared TD
+        error (before the step).
         """
         k, batch_size = batch.action.shape
         every = k == self.n_agents

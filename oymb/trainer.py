@@ -250,6 +250,8 @@ class LockstepTrainer:
     def step(self) -> list[dict]:
         """One lockstep step of every unfinished agent; returns the episode rows it completed."""
         agents = np.flatnonzero(~self.finished)
+        if len(agents) == 0:
+            return []
         # the agents' rows of per-agent arrays: a slice (no copies) while every agent runs
         sel = slice(None) if len(agents) == len(self.agents) else agents
         batch_size = self.config.batch_size

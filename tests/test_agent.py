@@ -1,0 +1,72 @@
+"""The batched DQN: its hand-written gradient against autograd, and the thread state it leaves."""
+
+import numpy as np
+import torch
+
+from oymb.agent import DQNStack
+from oymb.buffer import Transitions
+
+
+def random_batch(rng, agents=3, batch=16, obs_dim=5, goal_dim=2, actions=4) -> Transitions:
+    return Transitions(
+        obs=rng.uniform(-2, 2, (agents, batch, obs_dim)).astype(np.float32),
+        goal=rng.uniform(-2, 2, (agents, batch, goal_dim)).astype(np.float32),
+        action=rng.integers(actions, size=(agents, batch)),
+        reward=(rng.random((agents, batch)) < 0.3).astype(np.float32),
+        next_obs=rng.uniform(-2, 2, (agents, batch, obs_dim)).astype(np.float32),
+        terminated=(rng.random((agents, batch)) < 0.2).astype(np.float32),
+    )
+
+
+def autograd_loss(dqn: DQNStack, params, batch: Transitions) -> torch.Tensor:
+    """Sum over agents of the mean-squared TD error, computed the plain way."""
+    def forward(layers, obs):
+        x = torch.from_numpy(np.concatenate([obs, batch.goal], axis=-1))
+        x = (x - torch.from_numpy(dqn.centre)) / torch.from_numpy(dqn.half_range)
+        for i in range(0, len(layers), 2):
+            x = torch.bmm(x, layers[i]) + layers[i + 1]
+            if i + 2 < len(layers):
+                x = torch.relu(x)
+        return x
+
+    with torch.no_grad():
+        next_q = forward([t.clone() for t in dqn.target], batch.next_obs).max(dim=-1).values
+        target = torch.from_numpy(batch.reward) + 0.99 * (1 - torch.from_numpy(batch.terminated)) * next_q
+    q = forward(params, batch.obs).gather(-1, torch.from_numpy(batch.action).unsqueeze(-1)).squeeze(-1)
+    return ((q - target) ** 2).mean(dim=1)
+
+
+def test_update_uses_autograds_gradient_and_loss():
+    rng = np.random.default_rng(0)
+    low, high = -np.full(7, 2.0), np.full(7, 2.0)
+    dqn = DQNStack([1, 2, 3], 7, 4, (8, 6), 1e-3, 0.99, low, high)
+    for target in dqn.target:  # a target network that differs from the online one
+        target.mul_(0.5)
+    batch = random_batch(rng)
+    params = [p.clone().requires_grad_() for p in dqn.params]
+    expected = autograd_loss(dqn, params, batch)
+    expected.sum().backward()
+    loss = dqn.update(batch, np.arange(3))
+    np.testing.assert_allclose(loss, expected.detach().numpy(), rtol=1e-5)
+    for grad, param in zip(dqn.grads, params):
+        torch.testing.assert_close(grad, param.grad, rtol=1e-4, atol=1e-6)
+
+
+def test_update_of_some_agents_gives_the_others_no_gradient():
+    rng = np.random.default_rng(1)
+    dqn = DQNStack([1, 2, 3], 7, 4, (8, 6), 1e-3, 0.99, -np.full(7, 2.0), np.full(7, 2.0))
+    full = random_batch(rng)
+    some = Transitions(*(f[[0, 2]] for f in full))
+    params = [p.clone().requires_grad_() for p in dqn.params]
+    autograd_loss(dqn, params, full).sum().backward()
+    dqn.update(some, np.array([0, 2]))
+    for grad, param in zip(dqn.grads, params):
+        assert (grad[1] == 0).all()
+        torch.testing.assert_close(grad[[0, 2]], param.grad[[0, 2]], rtol=1e-4, atol=1e-6)
+
+
+def test_update_leaves_subnormal_floats_representable():
+    dqn = DQNStack([1], 7, 4, (8, 6), 1e-3, 0.99, -np.full(7, 2.0), np.full(7, 2.0))
+    dqn.update(random_batch(np.random.default_rng(2), agents=1), np.arange(1))
+    tiny = 5e-324
+    assert tiny * 1.0 > 0.0
