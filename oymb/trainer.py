@@ -20,7 +20,7 @@ from oymb.agent import DQNStack
 from oymb.buffer import STRATEGIES, HerReplayMemory
 from oymb.env_group import EnvGroup
 from oymb.sampler import MultiplicativeSchedule, Schedule, draw
-from oymb.tasks import Task, get_task, make_goal_env
+from oymb.tasks import Task, get_task
 
 VARIANTS = ("her", "oymb")
 COLUMNS = [
@@ -172,7 +172,7 @@ class LockstepTrainer:
         run_seeds = run_seeds or [agent_seed(config.seed, r) for r in range(config.runs)]
         seeds = [run_seeds[r] for _, r in self.agents]
         self.envs = EnvGroup(config.task, seeds)
-        probe = make_goal_env(config.task)
+        probe = self.envs.envs[0]
         obs_space = probe.observation_space["observation"]
         goal_space = probe.observation_space["desired_goal"]
         self.memory = HerReplayMemory(
@@ -229,15 +229,16 @@ class LockstepTrainer:
         self.obs[a] = obs
 
     def _act(self, agents: np.ndarray, uniforms: np.ndarray) -> np.ndarray:
-        """Epsilon-greedy actions of ``agents``: agent a explores when ``uniforms[a, 0]`` is
-        below its epsilon, then takes the action ``uniforms[a, 1]`` picks uniformly."""
+        """Epsilon-greedy actions of ``agents``: agent ``agents[i]`` explores when
+        ``uniforms[i, 0]`` is below its epsilon, then takes the action ``uniforms[i, 1]`` picks
+        uniformly."""
         inputs = np.concatenate([self.obs, self.goal], axis=1)[:, None, :]
         q = self.dqn.q_values(inputs)[agents, 0, :]
         bad = np.flatnonzero(~np.isfinite(q).all(axis=1))
         if len(bad):
             self._diverged(int(agents[bad[0]]), "Q-value")
-        explore = uniforms[agents, 0] < self.epsilon(self.episode[agents])
-        random_action = np.floor(uniforms[agents, 1] * q.shape[1]).astype(np.int64)
+        explore = uniforms[:, 0] < self.epsilon(self.episode[agents])
+        random_action = np.floor(uniforms[:, 1] * q.shape[1]).astype(np.int64)
         return np.where(explore, random_action, q.argmax(axis=1))
 
     def _diverged(self, a: int, what: str) -> None:
@@ -257,9 +258,7 @@ class LockstepTrainer:
         batch_size = self.config.batch_size
         # each agent's randomness of this step, from its own stream: exploring?, the random
         # action, then the minibatch's uniforms
-        uniforms = np.zeros((len(self.agents), 2 + batch_size))
-        for a in agents:
-            uniforms[a] = self.rngs[a].random(2 + batch_size)
+        uniforms = np.stack([self.rngs[a].random(2 + batch_size) for a in agents])
         actions = self._act(agents, uniforms)
         restart = self.episode[sel] < self.config.episodes - 1
         out = self.envs.step(agents, actions, restart)
@@ -268,15 +267,15 @@ class LockstepTrainer:
             agents, self.obs[sel], self.goal[sel], actions, out.reward, out.obs,
             out.terminated.astype(np.float32), out.achieved,
         )
-        drawn = draw(self.memory, self.lam, uniforms[:, 2:])
-        batch = self.memory.gather(drawn.indices[sel], agents)
+        drawn = draw(self.memory, self.lam[sel], uniforms[:, 2:], agents)
+        batch = self.memory.gather(drawn.indices, agents)
         loss = self.dqn.update(batch, agents)
         bad = np.flatnonzero(~np.isfinite(loss))
         if len(bad):
             self._diverged(int(agents[bad[0]]), "loss")
         per_step = np.stack([
-            loss, (batch.reward > 0).mean(axis=1), drawn.n_real[sel] / batch_size,
-            drawn.n_her[sel] / batch_size,
+            loss, (batch.reward > 0).mean(axis=1), drawn.n_real / batch_size,
+            drawn.n_her / batch_size,
         ], axis=1)
         self.ep_actions[agents, self.ep_steps[sel]] = actions
         self.ep_steps[sel] += 1
