@@ -60,6 +60,46 @@ def _views(flat: torch.Tensor, shapes: list[tuple[int, ...]]) -> list[torch.Tens
     return views
 
 
+class FusedAdam:
+    """Adam (torch's fused CPU kernel) over fixed parameters and their fixed gradient tensors.
+
+    The same arithmetic as ``torch.optim.Adam(params, lr, fused=True)``, bit for bit, without
+    its per-step Python bookkeeping (a third of its time at this size). The moment estimates
+    are flat tensors, one view per parameter, and one step count serves every parameter.
+    """
+
+    def __init__(self, params: list[torch.Tensor], grads: list[torch.Tensor], lr: float,
+                 betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8):
+        self.params, self.grads = params, grads
+        self.lr, self.betas, self.eps = lr, betas, eps
+        shapes = [p.shape for p in params]
+        self.moments = torch.zeros(2, sum(p.numel() for p in params))
+        self.exp_avgs = _views(self.moments[0], shapes)
+        self.exp_avg_sqs = _views(self.moments[1], shapes)
+        self.steps = torch.zeros((), dtype=torch.float32)
+
+    def step(self) -> None:
+        self.steps.add_(1)
+        torch._fused_adam_(
+            self.params, self.grads, self.exp_avgs, self.exp_avg_sqs, [], [self.steps] * len(self.params),
+            amsgrad=False, lr=self.lr, beta1=self.betas[0], beta2=self.betas[1], weight_decay=0.0,
+            eps=self.eps, maximize=False,
+        )
+
+    def zero_moments(self, index: torch.Tensor) -> None:
+        """Zero the moment estimates of rows ``index`` (the first axis) of every parameter."""
+        for exp_avg, exp_avg_sq in zip(self.exp_avgs, self.exp_avg_sqs):
+            exp_avg[index] = 0.0
+            exp_avg_sq[index] = 0.0
+
+    def state_dict(self) -> dict:
+        return {"moments": self.moments.clone(), "steps": self.steps.clone()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.moments.copy_(state["moments"])
+        self.steps.copy_(state["steps"])
+
+
 class DQNStack:
     """``n`` DQNs with dense ReLU layers, their target networks and one Adam over all of them.
 
@@ -88,9 +128,7 @@ class DQNStack:
         self.target = [block[TARGET] for block in self.blocks]
         self.grad_flat = torch.zeros(sum(p.numel() for p in stacked))
         self.grads = _views(self.grad_flat, [p.shape for p in stacked])
-        for param, grad in zip(self.params, self.grads):
-            param.grad = grad
-        self.optimizer = torch.optim.Adam(self.params, lr=learning_rate, fused=True)
+        self.optimizer = FusedAdam(self.params, self.grads, lr=learning_rate)
         self.gamma = np.float32(gamma)
         self.n_actions = n_actions
         self.centre = ((high + low) / 2).astype(np.float32)
@@ -207,12 +245,7 @@ class DQNStack:
     def freeze(self, agents: np.ndarray) -> None:
         """Stop Adam moving the online weights of ``agents`` (they get zero gradients from now
         on): with their moment estimates zeroed, Adam's step for them is exactly zero."""
-        index = torch.from_numpy(np.asarray(agents, np.int64))
-        for param in self.params:
-            state = self.optimizer.state.get(param, {})
-            for moment in ("exp_avg", "exp_avg_sq"):
-                if moment in state:
-                    state[moment][index] = 0.0
+        self.optimizer.zero_moments(torch.from_numpy(np.asarray(agents, np.int64)))
 
     def state_dict(self) -> dict:
         return {"weights": self.weights.clone(), "optimizer": self.optimizer.state_dict()}

@@ -29,6 +29,16 @@ class Transitions(NamedTuple):
     terminated: np.ndarray
 
 
+def _layout(shapes: dict[str, tuple[int, ...]]) -> tuple[dict[str, slice | int], int]:
+    """Each field's columns of a row laid out in the order of ``shapes`` (a slice for a
+    vector field, an index for a scalar one, shape ``()``), and the row's width."""
+    columns, start = {}, 0
+    for field, shape in shapes.items():
+        columns[field] = slice(start, start + shape[0]) if shape else start
+        start += shape[0] if shape else 1
+    return columns, start
+
+
 class HerReplayMemory:
     """Preallocated per-agent rings of ``(s, g, a, r, s', terminated)`` tuples with HER.
 
@@ -64,12 +74,14 @@ class HerReplayMemory:
         obs_dim = goal_env.observation_space["observation"].shape[0]
         goal_dim = goal_env.observation_space["desired_goal"].shape[0]
         shape = (n_agents, capacity)
-        self.obs = np.zeros((*shape, obs_dim), np.float32)
-        self.next_obs = np.zeros((*shape, obs_dim), np.float32)
-        self.goal = np.zeros((*shape, goal_dim), np.float32)
-        self.action = np.zeros(shape, np.int16)
-        self.reward = np.zeros(shape, np.float32)
-        self.terminated = np.zeros(shape, np.float32)
+        shapes = {"obs": (obs_dim,), "goal": (goal_dim,), "action": (), "reward": (),
+                  "next_obs": (obs_dim,), "terminated": ()}
+        self._columns, width = _layout(shapes)
+        self.rows = np.zeros((*shape, width), np.float32)
+        """Every slot's tuple in one row (actions as exact float32 integers), so gathering a
+        minibatch reads one place in memory per tuple; the fields are views of it."""
+        for field, columns in self._columns.items():
+            setattr(self, field, self.rows[..., columns])
         self.pos = np.zeros(n_agents, np.int64)
         self.size = np.zeros(n_agents, np.int64)
         # pools: pool[kind][a, :count[kind][a]] are slots; pool_of/pool_at locate a slot.
@@ -181,12 +193,10 @@ class HerReplayMemory:
             self.pool_of[agent, slot] = NO_POOL
 
     def _write(self, agents, slots, obs, goal, action, reward, next_obs, terminated, kind):
-        self.obs[agents, slots] = obs
-        self.goal[agents, slots] = goal
-        self.action[agents, slots] = action
-        self.reward[agents, slots] = reward
-        self.next_obs[agents, slots] = next_obs
-        self.terminated[agents, slots] = terminated
+        rows = np.empty((len(slots), self.rows.shape[-1]), np.float32)
+        for field, values in zip(Transitions._fields, (obs, goal, action, reward, next_obs, terminated)):
+            rows[:, self._columns[field]] = values
+        self.rows[agents, slots] = rows
         for a, slot in zip(agents[reward > 0], slots[reward > 0]):
             self.pool[kind][a, self.count[kind][a]] = slot
             self.pool_at[a, slot] = self.count[kind][a]
@@ -198,20 +208,15 @@ class HerReplayMemory:
         every agent in order)."""
         agents = np.arange(self.n_agents) if agents is None else np.asarray(agents)
         flat = (agents[:, None] * self.capacity + indices).ravel()
-        shape = indices.shape
-
-        def take(array: np.ndarray) -> np.ndarray:
-            rows = array.reshape(self.n_agents * self.capacity, -1)
-            return np.take(rows, flat, axis=0).reshape(*shape, *array.shape[2:])
-
-        batch = Transitions(*(take(getattr(self, f)) for f in Transitions._fields))
+        rows = np.take(self.rows.reshape(-1, self.rows.shape[-1]), flat, axis=0)
+        rows = rows.reshape(*indices.shape, -1)
+        batch = Transitions(*(rows[..., self._columns[f]] for f in Transitions._fields))
         return batch._replace(action=batch.action.astype(np.int64))
 
     @property
     def bytes_per_slot(self) -> int:
         """Memory one slot of one agent takes in all the preallocated arrays."""
-        arrays = [getattr(self, f) for f in (*Transitions._fields, "pool_of", "pool_at")]
-        arrays += list(self.pool.values())
+        arrays = [self.rows, self.pool_of, self.pool_at, *self.pool.values()]
         return sum(a.itemsize * int(np.prod(a.shape[2:])) for a in arrays)
 
     def state_dict(self, since: np.ndarray | None = None) -> dict:

@@ -42,16 +42,20 @@ class EnvGroup:
 
     def step(self, rows: np.ndarray, actions: np.ndarray, restart: np.ndarray) -> Stepped:
         """Step envs ``rows``; an env whose episode ends restarts if ``restart`` says so."""
-        results = [self.envs[i].step(int(a)) for i, a in zip(rows, actions)]
-        ended = [r[2] or r[3] for r in results]
-        restarted = {j: self.restart(int(rows[j])) for j in range(len(rows)) if ended[j] and restart[j]}
+        obs, achieved, reward, terminated, truncated = [], [], [], [], []
+        restarted = {}
+        for j, (i, action, again) in enumerate(zip(rows.tolist(), actions.tolist(), restart.tolist())):
+            o, r, term, trunc, _ = self.envs[i].step(action)
+            obs.append(o["observation"])
+            achieved.append(o["achieved_goal"])
+            reward.append(r)
+            terminated.append(term)
+            truncated.append(trunc)
+            if (term or trunc) and again:
+                restarted[j] = self.restart(i)
         return Stepped(
-            np.stack([r[0]["observation"] for r in results]),
-            np.stack([r[0]["achieved_goal"] for r in results]),
-            np.array([r[1] for r in results], np.float32),
-            np.array([r[2] for r in results]),
-            np.array([r[3] for r in results]),
-            restarted,
+            np.stack(obs), np.stack(achieved), np.array(reward, np.float32),
+            np.array(terminated), np.array(truncated), restarted,
         )
 
     def replay(self, i: int, state: dict, actions: np.ndarray) -> np.ndarray:

@@ -17,6 +17,23 @@ from gymnasium import spaces
 from oymb import robo
 
 
+class IntDiscrete(spaces.Discrete):
+    """``Discrete`` whose membership test of a Python int is a plain range check.
+
+    Gymnasium's builds ``np.iinfo`` on every call (about 4 us), and LunarLander and
+    MountainCar assert membership on every step; other values get gymnasium's test.
+    """
+
+    def __init__(self, space: spaces.Discrete):
+        super().__init__(int(space.n), start=int(space.start))
+        self._range = range(int(space.start), int(space.start + space.n))
+
+    def contains(self, x: Any) -> bool:
+        if type(x) is int:
+            return x in self._range
+        return super().contains(x)
+
+
 class GoalEnv(gym.Wrapper):
     """Base of the goal wrappers: subclasses define the goal spaces and the success test."""
 
@@ -32,7 +49,11 @@ class GoalEnv(gym.Wrapper):
                 "desired_goal": self.goal_space,
             }
         )
-        self.desired = self.real_goal(env.unwrapped)
+        self.base = env.unwrapped
+        """The innermost environment (looked up once: ``unwrapped`` walks the wrappers)."""
+        if isinstance(self.base.action_space, spaces.Discrete):
+            self.base.action_space = IntDiscrete(self.base.action_space)
+        self.desired = self.real_goal(self.base)
         self.desired.flags.writeable = False
         self._desired = self.desired.tolist()  # Python floats: is_success runs every step
 
@@ -80,7 +101,7 @@ class RoboGoalEnv(GoalEnv):
         return env.goal.astype(np.float32)
 
     def achieved_goal(self, obs: np.ndarray, terminated: bool) -> np.ndarray:
-        return self.unwrapped.cell.astype(np.float32)
+        return self.base.cell.astype(np.float32)
 
     def compute_reward(self, achieved_goal, desired_goal, info=None) -> np.ndarray:
         same = np.all(np.asarray(achieved_goal) == np.asarray(desired_goal), axis=-1)
@@ -137,7 +158,7 @@ class LunarLanderGoalEnv(GoalEnv):
         return np.array([0.0, 0.0, 1.0], dtype=np.float32)
 
     def achieved_goal(self, obs: np.ndarray, terminated: bool) -> np.ndarray:
-        lander = self.unwrapped
+        lander = self.base
         landed = terminated and not lander.game_over and not lander.lander.awake
         return np.array((obs[0], obs[1], landed), dtype=np.float32)
 

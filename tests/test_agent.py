@@ -3,7 +3,7 @@
 import numpy as np
 import torch
 
-from oymb.agent import DQNStack
+from oymb.agent import DQNStack, FusedAdam
 from oymb.buffer import Transitions
 
 
@@ -70,3 +70,19 @@ def test_update_leaves_subnormal_floats_representable():
     dqn.update(random_batch(np.random.default_rng(2), agents=1), np.arange(1))
     tiny = 5e-324
     assert tiny * 1.0 > 0.0
+
+
+def test_fused_adam_matches_torchs_adam_bit_for_bit():
+    gen = torch.Generator().manual_seed(0)
+    params = [torch.randn(3, 5, 4, generator=gen), torch.randn(3, 1, 4, generator=gen)]
+    grads = [torch.zeros_like(p) for p in params]
+    reference = [p.clone().requires_grad_() for p in params]
+    ours, torchs = FusedAdam(params, grads, lr=1e-3), torch.optim.Adam(reference, lr=1e-3)
+    for _ in range(20):
+        for grad, ref in zip(grads, reference):
+            grad.copy_(torch.randn(grad.shape, generator=gen))
+            ref.grad = grad.clone()
+        ours.step()
+        torchs.step()
+    for param, ref in zip(params, reference):
+        assert torch.equal(param, ref.detach())
