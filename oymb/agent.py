@@ -129,11 +129,13 @@ class DQNStack:
         self.grad_flat = torch.zeros(sum(p.numel() for p in stacked))
         self.grads = _views(self.grad_flat, [p.shape for p in stacked])
         self.optimizer = FusedAdam(self.params, self.grads, lr=learning_rate)
+        self._both = [b.view(-1, *b.shape[2:]) for b in self.blocks]  # see update
         self.gamma = np.float32(gamma)
         self.n_actions = n_actions
         self.centre = ((high + low) / 2).astype(np.float32)
         self.half_range = ((high - low) / 2).astype(np.float32)
         self._tiles: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._buffers: dict[str, torch.Tensor] = {}
 
     @property
     def n_agents(self) -> int:
@@ -155,12 +157,22 @@ class DQNStack:
             self._tiles[rows] = (np.tile(self.centre, rows), np.tile(self.half_range, rows))
         return self._tiles[rows]
 
+    def _buffer(self, name: str, shape: tuple[int, ...]) -> torch.Tensor:
+        """A reused scratch tensor: the update's large temporaries would otherwise be fresh
+        allocations, which glibc serves with fresh (page-faulting) memory every step."""
+        buffer = self._buffers.get(name)
+        if buffer is None or buffer.shape != shape:
+            buffer = self._buffers[name] = torch.empty(shape)
+        return buffer
+
     @staticmethod
-    def _layers(params: list[torch.Tensor], x: torch.Tensor):
-        """Each layer's input (the scaled ``x``, then the ReLU outputs) and the Q-values."""
+    def _layers(params: list[torch.Tensor], x: torch.Tensor, outs: list[torch.Tensor] | None = None):
+        """Each layer's input (the scaled ``x``, then the ReLU outputs) and the Q-values;
+        layer i's output goes to ``outs[i]`` if given."""
         inputs = [x]
         for i in range(0, len(params), 2):
-            out = torch.bmm(inputs[-1], params[i]).add_(params[i + 1])
+            out = torch.bmm(inputs[-1], params[i], out=None if outs is None else outs[i // 2])
+            out.add_(params[i + 1])
             if i + 2 == len(params):
                 return inputs, out
             inputs.append(out.relu_())
@@ -184,9 +196,14 @@ class DQNStack:
         k, batch_size = batch.action.shape
         every = k == self.n_agents
         index = None if every else torch.from_numpy(np.asarray(agents, np.int64))
-        blocks = self.blocks if every else [b.index_select(1, index) for b in self.blocks]
-        both = [b.view(2 * k, *b.shape[2:]) for b in blocks]  # online rows, then target rows
-        inputs, q = self._layers(both, self._scaled(self._stack_inputs(batch)))
+        # each parameter's online rows, then its target rows, of these agents
+        both = self._both if every else [
+            torch.index_select(b, 1, index, out=self._buffer(f"block{i}", (2, k, *b.shape[2:])))
+            .view(2 * k, *b.shape[2:])
+            for i, b in enumerate(self.blocks)
+        ]
+        outs = [self._buffer(f"out{i}", (2 * k, batch_size, w.shape[-1])) for i, w in enumerate(both[::2])]
+        inputs, q = self._layers(both, self._scaled(self._stack_inputs(batch)), outs)
         error, grad_out = self._td_error(q.numpy(), batch)
         if not every:
             self.grad_flat.zero_()
@@ -200,8 +217,9 @@ class DQNStack:
                 self.grads[w].index_copy_(0, index, w_grad)
                 self.grads[b].index_copy_(0, index, b_grad)
             if layer > 0:
-                grad_out = torch.bmm(grad_out, both[w][:k].transpose(1, 2))
-                grad_out = RELU_BACKWARD(grad_out, layer_in, 0)
+                grad_in = self._buffer(f"grad{layer}", layer_in.shape)
+                grad_out = torch.bmm(grad_out, both[w][:k].transpose(1, 2), out=grad_in)
+                grad_out = RELU_BACKWARD.grad_input(grad_out, layer_in, 0, grad_input=grad_in)
         self.optimizer.step()
         return np.einsum("ij,ij->i", error, error) / batch_size
 
@@ -225,16 +243,14 @@ class DQNStack:
         grad_out.reshape(-1)[chosen] = (error * np.float32(2.0 / batch_size)).reshape(-1)
         return error, torch.from_numpy(grad_out)
 
-    @staticmethod
-    def _stack_inputs(batch: Transitions) -> np.ndarray:
+    def _stack_inputs(self, batch: Transitions) -> np.ndarray:
         """(2 x agents, batch, features): [s, g] for the online pass, then [s', g] for the
         target's."""
         obs, goal, next_obs = (torch.from_numpy(f) for f in (batch.obs, batch.goal, batch.next_obs))
-        x = np.empty((2, *obs.shape[:-1], obs.shape[-1] + goal.shape[-1]), np.float32)
-        stacked = torch.from_numpy(x)
+        stacked = self._buffer("inputs", (2, *obs.shape[:-1], obs.shape[-1] + goal.shape[-1]))
         torch.cat([obs, goal], dim=-1, out=stacked[ONLINE])
         torch.cat([next_obs, goal], dim=-1, out=stacked[TARGET])
-        return x.reshape(-1, *x.shape[2:])
+        return stacked.numpy().reshape(-1, *stacked.shape[2:])
 
     def sync_target(self, agents: np.ndarray) -> None:
         """Copy the online weights of ``agents`` into their target networks."""

@@ -13,6 +13,23 @@ import numpy as np
 from oymb.tasks import make_goal_env
 
 
+class EnvRandom(np.random.Generator):
+    """``np.random.default_rng(seed)``'s stream, with a faster scalar ``uniform``.
+
+    LunarLander draws two scalar uniforms per step; numpy's argument handling makes each
+    cost about 2.5 us. ``low + (high - low) * random()`` is numpy's own formula on the same
+    double, so every number is the same; any other call goes to numpy.
+    """
+
+    def __init__(self, seed: int):
+        super().__init__(np.random.PCG64(seed))
+
+    def uniform(self, low=0.0, high=1.0, size=None):
+        if size is None and type(low) is float and type(high) is float:
+            return low + (high - low) * self.random()
+        return super().uniform(low, high, size)
+
+
 class Stepped(NamedTuple):
     """The outcome of one step of several environments, row i for the i-th one stepped."""
 
@@ -32,7 +49,7 @@ class EnvGroup:
     def __init__(self, task: str, seeds: list[int]):
         self.envs = [make_goal_env(task) for _ in seeds]
         for env, seed in zip(self.envs, seeds):
-            env.unwrapped.np_random = np.random.default_rng(seed)
+            env.unwrapped.np_random = EnvRandom(seed)
 
     def restart(self, i: int) -> tuple:
         """Begin env i's next episode: (observation, achieved goal, random state before it)."""

@@ -190,6 +190,10 @@ class LockstepTrainer:
             np.concatenate([obs_space.high, goal_space.high]),
         )
         self.rngs = [np.random.default_rng(s) for s in seeds]
+        self.uniforms = np.zeros((n, 2 + config.batch_size))
+        """Each agent's randomness of the current step, drawn from its own stream: exploring?,
+        the random action, then the minibatch's uniforms."""
+        self._uniform_rows = list(self.uniforms)  # row views, filled in place
         self.is_oymb = np.array([v == "oymb" for v, _ in self.agents])
         self.lam = np.where(self.is_oymb, self.schedule.initial(), 0.0)
         self.episode = np.zeros(n, np.int64)
@@ -256,9 +260,9 @@ class LockstepTrainer:
         # the agents' rows of per-agent arrays: a slice (no copies) while every agent runs
         sel = slice(None) if len(agents) == len(self.agents) else agents
         batch_size = self.config.batch_size
-        # each agent's randomness of this step, from its own stream: exploring?, the random
-        # action, then the minibatch's uniforms
-        uniforms = np.stack([self.rngs[a].random(2 + batch_size) for a in agents])
+        for a in agents.tolist():
+            self.rngs[a].random(out=self._uniform_rows[a])
+        uniforms = self.uniforms[sel]
         actions = self._act(agents, uniforms)
         restart = self.episode[sel] < self.config.episodes - 1
         out = self.envs.step(agents, actions, restart)

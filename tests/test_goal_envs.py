@@ -6,6 +6,8 @@ import pytest
 from gymnasium.envs.box2d.lunar_lander import heuristic
 
 from oymb import robo
+from oymb.env_group import EnvRandom
+from oymb.goal_envs import IntDiscrete
 from oymb.tasks import TASKS, make_goal_env
 
 
@@ -91,3 +93,20 @@ def test_lunarlander_reward_agrees_with_the_real_landing_for_random_play():
     pairs = lander_episodes("random", range(30))
     assert all(c == r for c, r in pairs)
     assert not any(r for _, r in pairs)  # random play crashes
+
+
+def test_env_random_is_default_rngs_stream():
+    def calls(rng):  # the calls gymnasium's environments make, interleaved
+        return [rng.uniform(-1.0, 1.0), rng.uniform(0, 3, size=4).tolist(), rng.uniform(low=-0.6, high=-0.4),
+                int(rng.integers(-9999, 9999)), rng.uniform(np.float64(1), 2.0), rng.random()]
+
+    ours, numpy = EnvRandom(7), np.random.default_rng(7)
+    assert [calls(ours) for _ in range(50)] == [calls(numpy) for _ in range(50)]
+    assert ours.bit_generator.state == numpy.bit_generator.state
+
+
+def test_int_discrete_accepts_exactly_what_discrete_accepts():
+    for space in (gym.spaces.Discrete(4), gym.spaces.Discrete(3, start=-1)):
+        fast = IntDiscrete(space)
+        for x in (-2, -1, 0, 2, 3, 4, np.int64(2), np.int64(7), 1.0, True, "1"):
+            assert fast.contains(x) == space.contains(x), x
