@@ -56,8 +56,8 @@ $(1)/all: $(foreach t,$(TASKS),$(1)/notebooks/task-$(t).ipynb) $(1)/notebooks/fi
 	$(1)/notebooks/robo.ipynb $(1)/notebooks/report.ipynb
 endef
 
-# extra papermill arguments for the paper-scale task and Figure 1 notebooks, e.g. "-p threads 1"
-# with -j2
+# extra papermill arguments for the paper-scale task and Figure 1 notebooks, e.g.
+# "-p checkpoint_every 60"
 DATA_TASK_ARGS ?=
 $(eval $(call pipeline,data,$(DATA_TASK_ARGS),$(DATA_TASK_ARGS)))
 $(eval $(call pipeline,build/smoke,$(SMOKE_TASK_ARGS),$(SMOKE_FIGURE1_ARGS)))

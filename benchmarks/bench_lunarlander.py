@@ -17,6 +17,7 @@ import time
 import numpy as np
 import torch
 
+from oymb.run import DEFAULT_THREADS
 from oymb.tasks import get_task, make_goal_env
 from oymb.trainer import LockstepTrainer, TrainConfig
 
@@ -84,8 +85,8 @@ def main() -> None:
     parser.add_argument("--sb3-steps", type=int, default=600, help="steps per block (SB3)")
     parser.add_argument("--blocks", type=int, default=5,
                         help="timed blocks of each, alternated (this machine's speed drifts)")
-    parser.add_argument("--threads", type=int, default=2,
-                        help="torch threads for both (default 2, the trainer's default)")
+    parser.add_argument("--threads", type=int, default=DEFAULT_THREADS,
+                        help=f"torch threads for both (default {DEFAULT_THREADS}, the trainer's)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     np.random.seed(0)

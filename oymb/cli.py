@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from oymb.run import Interrupted, JobError, train
+from oymb.run import DEFAULT_THREADS, Interrupted, JobError, train
 from oymb.tasks import TASKS
 from oymb.trainer import VARIANTS, DivergenceError, TrainConfig
 
@@ -74,7 +74,8 @@ def build_parser() -> Parser:
     p.add_argument("--her-k", type=positive_int, default=4, help="goals per step for 'future'")
     p.add_argument("--capacity", type=positive_int, help="memory slots per agent")
     p.add_argument("--batch-size", type=positive_int, help="minibatch size (default 64)")
-    p.add_argument("--threads", type=positive_int, default=2, help="torch threads (default 2)")
+    p.add_argument("--threads", type=positive_int, default=DEFAULT_THREADS,
+                   help=f"torch threads (default {DEFAULT_THREADS})")
     p.add_argument("--checkpoint-every", type=number, default=120.0, metavar="SECONDS")
     p.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     p.add_argument("--replace-stale", action="store_true",

@@ -28,6 +28,12 @@ from tqdm.auto import tqdm
 from oymb.results import atomic_write_bytes, code_fingerprint, provenance, write_csv, write_json
 from oymb.trainer import LockstepTrainer, TrainConfig
 
+DEFAULT_THREADS = 1
+"""Torch intra-op threads for training. One: on this project's 2-vCPU machine, two threads
+made a 30-agent LunarLander step about 15% slower (the update's matrices are small and the
+second thread's spin-waits slow the Python around it), were no faster on the other tasks,
+and one thread per run lets ``make -j2`` train two tasks at once."""
+
 
 class JobError(Exception):
     """A job that cannot start or continue; the message says why and what to do."""
@@ -169,19 +175,19 @@ def train(
     *,
     checkpoint_every: float = 120.0,
     progress: bool | None = None,
-    threads: int = 2,
+    threads: int | None = None,
     log_every: float = 60.0,
     replace_stale: bool = False,
 ) -> pd.DataFrame:
     """Train ``config`` into ``out``, resuming from a checkpoint there; returns the results.
 
     ``progress``: show a progress bar (None: only on a terminal); without one, a status line
-    goes to stderr every ``log_every`` seconds. ``threads``: torch's intra-op threads (two,
-    one per core here, measured fastest for the batched update). ``replace_stale``: results
+    goes to stderr every ``log_every`` seconds. ``threads``: torch's intra-op threads (None:
+    ``DEFAULT_THREADS``). ``replace_stale``: results
     or a checkpoint in ``out`` from another config or code version are replaced, not refused.
     """
     config = config.resolve()
-    torch.set_num_threads(threads)
+    torch.set_num_threads(threads or DEFAULT_THREADS)
     out = Path(out)
     check_out_dir(out)
     done = finished_results(config, out, replace_stale)
