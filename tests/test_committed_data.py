@@ -34,3 +34,10 @@ def test_results_table_agrees_with_the_results_csvs():
     for column in ("her_final_mean", "oymb_final_mean", "ratio", "ratio_ci_low", "ratio_ci_high"):
         np.testing.assert_allclose(committed[column], recomputed[column], rtol=1e-8, equal_nan=True)
     assert list(committed.verdict) == list(recomputed.verdict)
+
+
+def test_report_shows_the_committed_tables_verbatim():
+    report = (DATA.parent / "REPORT.md").read_text()
+    for name in ("results", "table3_hyperparameters", "table1_lidar"):
+        table = (DATA / "tables" / f"{name}.md").read_text().strip()
+        assert table in report, f"REPORT.md does not show data/tables/{name}.md as it is"
