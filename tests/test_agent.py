@@ -18,6 +18,11 @@ def random_batch(rng, agents=3, batch=16, obs_dim=5, goal_dim=2, actions=4) -> T
     )
 
 
+def small_stack(seeds=(1, 2, 3)) -> DQNStack:
+    """Networks 7 -> 8 -> 6 -> 4 on inputs bounded by [-2, 2]."""
+    return DQNStack(list(seeds), 7, 4, (8, 6), 1e-3, 0.99, -np.full(7, 2.0), np.full(7, 2.0))
+
+
 def autograd_loss(dqn: DQNStack, params, batch: Transitions) -> torch.Tensor:
     """Sum over agents of the mean-squared TD error, computed the plain way."""
     def forward(layers, obs):
@@ -38,8 +43,7 @@ def autograd_loss(dqn: DQNStack, params, batch: Transitions) -> torch.Tensor:
 
 def test_update_uses_autograds_gradient_and_loss():
     rng = np.random.default_rng(0)
-    low, high = -np.full(7, 2.0), np.full(7, 2.0)
-    dqn = DQNStack([1, 2, 3], 7, 4, (8, 6), 1e-3, 0.99, low, high)
+    dqn = small_stack()
     for target in dqn.target:  # a target network that differs from the online one
         target.mul_(0.5)
     batch = random_batch(rng)
@@ -54,7 +58,7 @@ def test_update_uses_autograds_gradient_and_loss():
 
 def test_update_of_some_agents_gives_the_others_no_gradient():
     rng = np.random.default_rng(1)
-    dqn = DQNStack([1, 2, 3], 7, 4, (8, 6), 1e-3, 0.99, -np.full(7, 2.0), np.full(7, 2.0))
+    dqn = small_stack()
     full = random_batch(rng)
     some = Transitions(*(f[[0, 2]] for f in full))
     params = [p.clone().requires_grad_() for p in dqn.params]
@@ -66,7 +70,7 @@ def test_update_of_some_agents_gives_the_others_no_gradient():
 
 
 def test_update_leaves_subnormal_floats_representable():
-    dqn = DQNStack([1], 7, 4, (8, 6), 1e-3, 0.99, -np.full(7, 2.0), np.full(7, 2.0))
+    dqn = small_stack([1])
     dqn.update(random_batch(np.random.default_rng(2), agents=1), np.arange(1))
     tiny = 5e-324
     assert tiny * 1.0 > 0.0
@@ -86,3 +90,15 @@ def test_fused_adam_matches_torchs_adam_bit_for_bit():
         torchs.step()
     for param, ref in zip(params, reference):
         assert torch.equal(param, ref.detach())
+
+
+def test_update_does_not_depend_on_what_earlier_updates_left_in_its_scratch_tensors():
+    rng = np.random.default_rng(3)
+    used = small_stack()
+    used.update(random_batch(rng), np.arange(3))
+    for agents in (np.array([0, 2]), np.arange(3), np.array([1])):
+        fresh = small_stack()  # the same state, scratch tensors never used
+        fresh.load_state_dict(used.state_dict())
+        batch = Transitions(*(f[agents] for f in random_batch(rng)))
+        np.testing.assert_array_equal(used.update(batch, agents), fresh.update(batch, agents))
+        assert torch.equal(used.weights, fresh.weights)
