@@ -182,7 +182,8 @@ def train(
     """Train ``config`` into ``out``, resuming from a checkpoint there; returns the results.
 
     ``progress``: show a progress bar (None: only on a terminal); without one, a status line
-    goes to stderr every ``log_every`` seconds. ``threads``: torch's intra-op threads (None:
+    goes to stderr every ``log_every`` seconds and when training ends (or a line saying the
+    results in ``out`` were reused). ``threads``: torch's intra-op threads (None:
     ``DEFAULT_THREADS``). ``replace_stale``: results
     or a checkpoint in ``out`` from another config or code version are replaced, not refused.
     """
@@ -192,6 +193,8 @@ def train(
     check_out_dir(out)
     done = finished_results(config, out, replace_stale)
     if done is not None:
+        if progress is not True:
+            print(f"{config.task}: reused the results in {out} (same config and code)", file=sys.stderr)
         return done
     trainer = LockstepTrainer(config)
     checkpoints = Checkpoints(out, config)
@@ -219,6 +222,8 @@ def train(
                 last_save = now
             if caught:
                 raise Interrupted(caught[0])
+        if bar.disable:
+            log_status(trainer, time.monotonic() - started + checkpoints.elapsed)
     results = trainer.results()
     csv, meta = result_paths(out, config.task)
     write_csv(csv, results)

@@ -11,6 +11,8 @@ from pathlib import Path
 import pytest
 
 from oymb.cli import main
+from oymb.run import train
+from oymb.trainer import TrainConfig
 
 TRAIN = [sys.executable, "-m", "oymb", "train", "--task", "robo-medium", "--runs", "2",
          "--episodes", "16", "--checkpoint-every", "0.2"]
@@ -162,3 +164,11 @@ def test_atomic_write_leaves_the_old_file_when_interrupted(tmp_path, monkeypatch
         results.atomic_write_text(target, "half")
     assert target.read_text() == "complete\n"
     assert [p.name for p in tmp_path.iterdir()] == ["r.csv"]
+
+
+def test_training_without_a_bar_says_how_it_ended_and_when_it_reused_results(tmp_path, capsys):
+    config = TrainConfig("robo-easy", runs=1, episodes=2)
+    train(config, tmp_path, progress=False)
+    assert "robo-easy: 4/4 episodes" in capsys.readouterr().err
+    train(config, tmp_path, progress=False)
+    assert f"robo-easy: reused the results in {tmp_path}" in capsys.readouterr().err
