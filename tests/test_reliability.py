@@ -15,7 +15,7 @@ from oymb.run import train
 from oymb.trainer import TrainConfig
 
 TRAIN = [sys.executable, "-m", "oymb", "train", "--task", "robo-medium", "--runs", "2",
-         "--episodes", "16", "--checkpoint-every", "0.2"]
+         "--episodes", "50", "--checkpoint-every", "0.2"]  # ~25 checkpoints here; "late" kills at 10
 
 
 def run_cli(out: Path, *extra: str, **kw) -> subprocess.CompletedProcess:
