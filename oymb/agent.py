@@ -64,8 +64,8 @@ class FusedAdam:
     """Adam (torch's fused CPU kernel) over fixed parameters and their fixed gradient tensors.
 
     The same arithmetic as ``torch.optim.Adam(params, lr, fused=True)``, bit for bit, without
-    its per-step Python bookkeeping (a third of its time at this size). The moment estimates
-    are flat tensors, one view per parameter, and one step count serves every parameter.
+    its per-step Python bookkeeping (measured: half of its time at this size). The moment
+    estimates are flat tensors, one view per parameter; one step count serves them all.
     """
 
     def __init__(self, params: list[torch.Tensor], grads: list[torch.Tensor], lr: float,

@@ -6,6 +6,7 @@ are stepped or restarted changes no number.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -18,7 +19,8 @@ class EnvRandom(np.random.Generator):
 
     LunarLander draws two scalar uniforms per step; numpy's argument handling makes each
     cost about 2.5 us. ``low + (high - low) * random()`` is numpy's own formula on the same
-    double, so every number is the same; any other call goes to numpy.
+    double, so every number is the same; any other call (and any bounds numpy refuses) goes
+    to numpy.
     """
 
     def __init__(self, seed: int):
@@ -26,7 +28,9 @@ class EnvRandom(np.random.Generator):
 
     def uniform(self, low=0.0, high=1.0, size=None):
         if size is None and type(low) is float and type(high) is float:
-            return low + (high - low) * self.random()
+            span = high - low
+            if 0.0 <= span < math.inf:
+                return low + span * self.random()
         return super().uniform(low, high, size)
 
 

@@ -103,6 +103,9 @@ def test_env_random_is_default_rngs_stream():
     ours, numpy = EnvRandom(7), np.random.default_rng(7)
     assert [calls(ours) for _ in range(50)] == [calls(numpy) for _ in range(50)]
     assert ours.bit_generator.state == numpy.bit_generator.state
+    for low, high in ((1.0, 0.0), (-1.7e308, 1.7e308)):  # bounds numpy refuses
+        with pytest.raises((ValueError, OverflowError)):
+            ours.uniform(low, high)
 
 
 def test_int_discrete_accepts_exactly_what_discrete_accepts():
