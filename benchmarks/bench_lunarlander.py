@@ -19,7 +19,8 @@ import torch
 
 from oymb.run import DEFAULT_THREADS
 from oymb.tasks import get_task, make_goal_env
-from oymb.trainer import LockstepTrainer, TrainConfig
+from oymb.config import TrainConfig
+from oymb.trainer import LockstepTrainer
 
 GIB = 2**30
 

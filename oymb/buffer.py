@@ -1,4 +1,5 @@
-"""Replay memory with Hindsight Experience Replay, one ring per agent (paper section 3, SPEC 3).
+"""Replay memory with Hindsight Experience Replay, one ring per agent (paper section 3;
+docs/design.md, "HER" and "The OYMB box").
 
 All agents of a lockstep run share preallocated arrays with a leading agent axis; each agent
 has its own ring (``pos``, ``size``) and its own two pools of slots: ``real`` (reward-1 tuples
@@ -15,6 +16,7 @@ import numpy as np
 from oymb.goal_envs import GoalEnv
 
 NO_POOL, REAL, HER = 0, 1, 2
+POOL_NAMES = {REAL: "real", HER: "her"}
 STRATEGIES = ("final", "future")
 
 
@@ -44,7 +46,7 @@ class HerReplayMemory:
 
     Real transitions are added as they happen (:meth:`add`); :meth:`end_episode` stores the
     episode again under relabelled goals: ``"final"`` uses the achieved goal of the episode's
-    last state (SPEC section 3), ``"future"`` uses ``her_k`` achieved goals drawn from each
+    last state (the paper's), ``"future"`` uses ``her_k`` achieved goals drawn from each
     step's own future (Andrychowicz et al., 2017). Relabelled rewards come from the goal env's
     ``compute_reward`` and goal-dependent observation features are recomputed for the new goal.
     A relabelled tuple counts as terminal when it succeeds under its goal or the real one ended
@@ -233,12 +235,17 @@ class HerReplayMemory:
             "rows": rows,
             "pos": self.pos.copy(),
             "size": self.size.copy(),
-            "episode": (self._episode_start.copy(), self._episode_len.copy(),
-                        self._episode_achieved.copy()),
+            "episode": [self._episode_start.copy(), self._episode_len.copy(),
+                        self._episode_achieved.copy()],
         }
         if wrapped:  # eviction has reordered the pools: save them as they are
-            state["pools"] = {k: (self.pool[k].copy(), self.count[k].copy()) for k in (REAL, HER)}
+            state["pools"] = {POOL_NAMES[k]: [self.pool[k].copy(), self.count[k].copy()] for k in (REAL, HER)}
         return state
+
+    @staticmethod
+    def is_incremental(state: dict) -> bool:
+        """Whether ``state`` holds only rows added since an earlier state."""
+        return bool(np.asarray(state["start"]).any())
 
     def load_state_dicts(self, states: list[dict]) -> None:
         """Restore from a full state followed by incremental ones, in the order saved."""
@@ -251,7 +258,8 @@ class HerReplayMemory:
         start, length, achieved = last["episode"]
         self._episode_start[:], self._episode_len[:], self._episode_achieved[:] = start, length, achieved
         if "pools" in last:
-            for k, (pool, count) in last["pools"].items():
+            for k in (REAL, HER):
+                pool, count = last["pools"][POOL_NAMES[k]]
                 self.pool[k][:], self.count[k][:] = pool, count
         else:  # never wrapped: each pool lists its slots in the order they were added
             for k in (REAL, HER):

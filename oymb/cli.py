@@ -6,9 +6,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from oymb.config import VARIANTS, TrainConfig
+from oymb.divergence import DivergenceError
 from oymb.run import DEFAULT_THREADS, Interrupted, JobError, train
 from oymb.tasks import TASKS
-from oymb.trainer import VARIANTS, DivergenceError, TrainConfig
 
 
 class Parser(argparse.ArgumentParser):
@@ -72,6 +73,10 @@ def build_parser() -> Parser:
     p.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
     p.add_argument("--her-strategy", choices=("final", "future"), default="final")
     p.add_argument("--her-k", type=positive_int, default=4, help="goals per step for 'future'")
+    p.add_argument("--epsilon-horizon", type=number, default=1.0, metavar="FRACTION",
+                   help="fraction of the episodes over which epsilon anneals to 0.01 (default 1)")
+    p.add_argument("--first-run", type=non_negative_int, default=0,
+                   help="index of the first run: trains runs FIRST .. FIRST + RUNS - 1 (default 0)")
     p.add_argument("--capacity", type=positive_int, help="memory slots per agent")
     p.add_argument("--batch-size", type=positive_int, help="minibatch size (default 64)")
     p.add_argument("--threads", type=positive_int, default=DEFAULT_THREADS,
@@ -90,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
         task=args.task, runs=args.runs, episodes=args.episodes, seed=args.seed, lam=args.lam,
         delta=args.delta, lam_limit=args.lam_limit, variants=tuple(args.variants),
         her_strategy=args.her_strategy, her_k=args.her_k, capacity=args.capacity,
-        batch_size=args.batch_size,
+        batch_size=args.batch_size, epsilon_horizon=args.epsilon_horizon, first_run=args.first_run,
     )
     try:
         config = config.resolve()

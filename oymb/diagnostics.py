@@ -8,8 +8,10 @@ import numpy as np
 import pandas as pd
 
 from oymb.buffer import HER, REAL
-from oymb.sampler import Schedule, draw
-from oymb.trainer import LockstepTrainer, TrainConfig
+from oymb.config import TrainConfig
+from oymb.sampler import draw
+from oymb.schedules import Schedule
+from oymb.trainer import LockstepTrainer
 
 
 def composition_trace(
@@ -26,20 +28,23 @@ def composition_trace(
     rng = np.random.default_rng(seed)
     batch = trainer.config.batch_size
     rows = []
+
+    def after_step(finished: list[dict]) -> None:
+        for row in finished:
+            a = trainer.agents.index((row["variant"], row["run"]))
+            lam = 0.0 if row["variant"] == "her" else row["lam"]
+            picked = draw(
+                trainer.memory, np.full(draws, lam), rng.random((draws, batch)), np.full(draws, a)
+            ).indices
+            shares = (trainer.memory.reward[a, picked] > 0).mean(axis=1)
+            rows.append({
+                "variant": row["variant"], "run": row["run"], "episode": row["episode"],
+                "lam": row["lam"], "memory_size": int(trainer.memory.size[a]),
+                "real_pool": int(trainer.memory.count[REAL][a]),
+                "her_pool": int(trainer.memory.count[HER][a]),
+                "mean": shares.mean(), "min": shares.min(), "max": shares.max(),
+            })
+
     with closing(trainer):
-        while not trainer.finished.all():
-            for row in trainer.step():
-                a = trainer.agents.index((row["variant"], row["run"]))
-                lam = 0.0 if row["variant"] == "her" else row["lam"]
-                picked = draw(
-                    trainer.memory, np.full(draws, lam), rng.random((draws, batch)), np.full(draws, a)
-                ).indices
-                shares = (trainer.memory.reward[a, picked] > 0).mean(axis=1)
-                rows.append({
-                    "variant": row["variant"], "run": row["run"], "episode": row["episode"],
-                    "lam": row["lam"], "memory_size": int(trainer.memory.size[a]),
-                    "real_pool": int(trainer.memory.count[REAL][a]),
-                    "her_pool": int(trainer.memory.count[HER][a]),
-                    "mean": shares.mean(), "min": shares.min(), "max": shares.max(),
-                })
+        trainer.run(after_step)
     return pd.DataFrame(rows).sort_values(["variant", "run", "episode"]).reset_index(drop=True)

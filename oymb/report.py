@@ -9,7 +9,7 @@ import pandas as pd
 
 from oymb import robo
 from oymb.paper import CLAIMS, verdict
-from oymb.results import atomic_write_text, write_csv
+from oymb.result_files import atomic_write_text, write_csv
 from oymb.tasks import TASKS
 
 BOOTSTRAP_SAMPLES = 10_000

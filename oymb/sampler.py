@@ -1,4 +1,4 @@
-"""Minibatch samplers: uniform (vanilla HER) and OYMB (the paper's sampler box), with schedules.
+"""Minibatch sampling: the OYMB box (docs/design.md, "The OYMB box"); lambda 0 is vanilla HER.
 
 A sampler only chooses indices into a :class:`~oymb.buffer.HerReplayMemory`; the memory's
 ``gather`` fetches them. Each draw reports its composition.
@@ -6,12 +6,12 @@ A sampler only chooses indices into a :class:`~oymb.buffer.HerReplayMemory`; the
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import NamedTuple, Protocol
+from typing import NamedTuple
 
 import numpy as np
 
 from oymb.buffer import HER, REAL, HerReplayMemory
+from oymb.schedules import Schedule
 
 
 class Draw(NamedTuple):
@@ -25,89 +25,6 @@ class Draw(NamedTuple):
     """Per agent, how many came from the HER pool."""
     n_uniform: np.ndarray
     """Per agent, how many were drawn uniformly from the whole memory."""
-
-
-def check_lambda(name: str, value: float) -> None:
-    if not 0.0 <= value <= 1.0:
-        raise ValueError(f"{name} must lie in [0, 1], got {value!r}")
-
-
-class Schedule(Protocol):
-    """How lambda moves between episodes."""
-
-    def initial(self) -> float: ...
-
-    def next(self, lam: np.ndarray, episodes_done: np.ndarray) -> np.ndarray:
-        """Lambda for the next episode, given the current one and the episodes finished."""
-
-
-@dataclass(frozen=True)
-class MultiplicativeSchedule:
-    """The paper's schedule: after each episode lambda <- delta * lambda, clipped to the limit.
-
-    The limit is a floor when delta < 1 and a cap when delta > 1 (delta = 1 keeps lambda).
-    """
-
-    lam: float
-    delta: float
-    limit: float
-
-    def __post_init__(self):
-        check_lambda("lam", self.lam)
-        check_lambda("lam_limit", self.limit)
-        if not self.delta > 0:
-            raise ValueError(f"delta must be > 0, got {self.delta!r}")
-        if (self.delta < 1 and self.limit > self.lam) or (self.delta > 1 and self.limit < self.lam):
-            side = "a floor <= lam" if self.delta < 1 else "a cap >= lam"
-            raise ValueError(
-                f"lam_limit {self.limit!r} is on the wrong side of lam {self.lam!r}: "
-                f"with delta {self.delta!r} it must be {side}"
-            )
-
-    def initial(self) -> float:
-        return self.lam
-
-    def next(self, lam: np.ndarray, episodes_done: np.ndarray) -> np.ndarray:
-        moved = self.delta * lam
-        if self.delta < 1:
-            return np.maximum(moved, self.limit)
-        if self.delta > 1:
-            return np.minimum(moved, self.limit)
-        return moved
-
-
-@dataclass(frozen=True)
-class ManualSchedule:
-    """A piecewise-constant schedule: ``values[i]`` from episode ``starts[i]`` on."""
-
-    starts: tuple[int, ...]
-    values: tuple[float, ...]
-
-    def __post_init__(self):
-        if len(self.starts) != len(self.values) or not self.starts or self.starts[0] != 0:
-            raise ValueError(
-                f"a manual schedule needs matching starts and values with starts[0] == 0, "
-                f"got starts={self.starts!r} values={self.values!r}"
-            )
-        if list(self.starts) != sorted(set(self.starts)):
-            raise ValueError(f"manual schedule starts must increase, got {self.starts!r}")
-        for v in self.values:
-            check_lambda("manual schedule value", v)
-
-    def initial(self) -> float:
-        return self.values[0]
-
-    def value(self, episode: int | np.ndarray) -> np.ndarray:
-        """Lambda in effect during ``episode`` (0-based)."""
-        at = np.searchsorted(np.asarray(self.starts), episode, side="right") - 1
-        return np.asarray(self.values)[at]
-
-    def next(self, lam: np.ndarray, episodes_done: np.ndarray) -> np.ndarray:
-        return self.value(episodes_done)
-
-
-FIGURE1_SCHEDULE = ManualSchedule(starts=(0, 25, 50), values=(0.04, 0.025, 0.055))
-"""The manual schedule of the paper's Figure 1 (SPEC section 5)."""
 
 
 def composition_counts(
@@ -150,29 +67,33 @@ def draw(
     return Draw(indices, n_real, n_her, n_uniform)
 
 
-class UniformSampler:
-    """Vanilla HER: every tuple of the agent's memory equally likely, with replacement."""
-
-    def sample(self, memory: HerReplayMemory, uniforms: np.ndarray) -> Draw:
-        """One minibatch per agent from ``uniforms`` in [0, 1), shape (agents, batch)."""
-        return draw(memory, np.zeros(memory.n_agents), uniforms)
-
-
 class OYMBSampler:
-    """OYMB: lambda's share of each minibatch from the real pool first, then the HER pool.
+    """Each agent's minibatch sampler: OYMB at its own lambda on ``schedule``, or vanilla HER.
 
-    ``lam`` holds one lambda per agent; :meth:`end_episode` moves it by the schedule.
-    Draws within each pool and over the whole memory are uniform with replacement.
+    Agents where ``is_oymb`` is False stay at lambda 0 (uniform over the memory, the HER
+    baseline); the others start at ``schedule.initial()`` and move by the schedule after each
+    of their episodes. Draws within each pool and over the whole memory are uniform with
+    replacement.
     """
 
-    def __init__(self, schedule: Schedule, n_agents: int):
+    def __init__(self, schedule: Schedule, is_oymb: np.ndarray):
         self.schedule = schedule
-        self.lam = np.full(n_agents, schedule.initial(), dtype=np.float64)
+        self.is_oymb = np.asarray(is_oymb, bool)
+        self.lam = np.where(self.is_oymb, schedule.initial(), 0.0)
 
-    def end_episode(self, agents: np.ndarray, episodes_done: np.ndarray) -> None:
-        """Advance the schedule of ``agents`` that have finished ``episodes_done`` episodes."""
-        self.lam[agents] = self.schedule.next(self.lam[agents], episodes_done)
+    def sample(self, memory: HerReplayMemory, uniforms: np.ndarray, agents: np.ndarray) -> Draw:
+        """One minibatch for each of ``agents`` (ascending) from ``uniforms`` in [0, 1),
+        shape (len(agents), batch)."""
+        lam = self.lam if len(agents) == len(self.lam) else self.lam[agents]
+        return draw(memory, lam, uniforms, agents)
 
-    def sample(self, memory: HerReplayMemory, uniforms: np.ndarray) -> Draw:
-        """One minibatch per agent from ``uniforms`` in [0, 1), shape (agents, batch)."""
-        return draw(memory, self.lam, uniforms)
+    def end_episode(self, agent: int, episodes_done: int) -> None:
+        """Advance ``agent``'s lambda after it has finished ``episodes_done`` episodes."""
+        if self.is_oymb[agent]:
+            self.lam[agent] = self.schedule.next(self.lam[agent : agent + 1], np.array([episodes_done]))[0]
+
+    def state_dict(self) -> dict:
+        return {"lam": self.lam.copy()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.lam[:] = state["lam"]

@@ -7,7 +7,7 @@ import sys
 import pandas as pd
 
 from oymb.tasks import TASKS
-from oymb.trainer import COLUMNS
+from oymb.episodes import COLUMNS
 
 REQUIRED = ["task", "variant", "run", "episode", "steps", "success", "cumulative_successes",
             "epsilon", "lam", "nonzero_fraction", "loss"]

@@ -1,8 +1,8 @@
 """Figure 1's diagnostic: the non-zero-reward share of minibatches drawn after each episode."""
 
 from oymb.diagnostics import composition_trace
-from oymb.sampler import ManualSchedule
-from oymb.trainer import TrainConfig
+from oymb.config import TrainConfig
+from oymb.schedules import ManualSchedule
 
 
 def test_trace_has_a_row_per_episode_and_oymb_keeps_its_floor():

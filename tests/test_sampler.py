@@ -1,4 +1,4 @@
-"""The samplers and schedules against the paper's OYMB box (SPEC section 3)."""
+"""The samplers and schedules against the paper's OYMB box (docs/design.md, "The OYMB box")."""
 
 import numpy as np
 import pytest
@@ -7,14 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from oymb.buffer import HER, REAL
-from oymb.sampler import (
-    FIGURE1_SCHEDULE,
-    ManualSchedule,
-    MultiplicativeSchedule,
-    OYMBSampler,
-    UniformSampler,
-    draw,
-)
+from oymb.sampler import OYMBSampler, draw
+from oymb.schedules import FIGURE1_SCHEDULE, EpsilonSchedule, ManualSchedule, MultiplicativeSchedule
 
 
 def filled(env, real: int, her: int, zeros: int):
@@ -67,13 +61,16 @@ def test_draws_after_ring_overwrites_are_never_stale(robo_env, ops):
         assert (batch.obs[0, :k, 1] == REAL).all() and (batch.obs[0, k : k + h, 1] == HER).all()
 
 
-def test_uniform_sampler_is_oymb_with_lambda_zero(robo_env):
+def test_her_agents_sample_uniformly_and_keep_lambda_zero(robo_env):
     memory = filled(robo_env, 5, 5, 50)
     u = np.random.default_rng(0).random((1, 64))
-    d = UniformSampler().sample(memory, u)
+    sampler = OYMBSampler(MultiplicativeSchedule(0.25, 1.0, 0.25), is_oymb=np.array([False]))
+    d = sampler.sample(memory, u, np.arange(1))
     assert np.array_equal(d.indices, draw(memory, np.zeros(1), u).indices)
     assert (d.n_real[0], d.n_her[0], d.n_uniform[0]) == (0, 0, 64)
     assert np.array_equal(d.indices[0], np.floor(u[0] * 60).astype(int))
+    sampler.end_episode(0, 1)
+    assert sampler.lam.tolist() == [0.0]
 
 
 def test_rows_drawn_from_chosen_agents_match_each_agents_own_draw(robo_env):
@@ -130,8 +127,21 @@ def test_figure1_manual_schedule():
     s = FIGURE1_SCHEDULE
     assert s.initial() == 0.04
     assert s.value(np.arange(100)).tolist() == [0.04] * 25 + [0.025] * 25 + [0.055] * 50
-    sampler = OYMBSampler(s, n_agents=2)
-    sampler.end_episode(np.array([0, 1]), np.array([25, 50]))
+    sampler = OYMBSampler(s, is_oymb=np.array([True, True]))
+    sampler.end_episode(0, 25)
+    sampler.end_episode(1, 50)
     assert sampler.lam.tolist() == [0.025, 0.055]
     with pytest.raises(ValueError, match="starts"):
         ManualSchedule((1, 5), (0.1, 0.2))
+
+
+def test_epsilon_horizon_anneals_over_its_fraction_of_the_run_then_stays():
+    whole = EpsilonSchedule(1.0, 0.01, 250)
+    assert whole(np.array([0, 249])).tolist() == pytest.approx([1.0, 0.01])
+    fifth = EpsilonSchedule(1.0, 0.01, 250, horizon=0.2)
+    assert fifth.annealing_episodes == 50
+    values = fifth(np.arange(250))
+    assert values[0] == 1.0 and values[49] == pytest.approx(0.01) and (values[49:] == values[49]).all()
+    assert (np.diff(values[:50]) < 0).all()
+    with pytest.raises(ValueError, match="epsilon_horizon must lie in"):
+        EpsilonSchedule(1.0, 0.01, 250, horizon=0.0)

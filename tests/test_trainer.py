@@ -7,7 +7,10 @@ import torch
 
 from oymb.run import train
 from oymb.tasks import make_goal_env
-from oymb.trainer import COLUMNS, DivergenceError, LockstepTrainer, TrainConfig, agent_seed
+from oymb.config import TrainConfig, agent_seed
+from oymb.divergence import DivergenceError
+from oymb.episodes import COLUMNS
+from oymb.trainer import LockstepTrainer
 
 
 def agent_params(trainer: LockstepTrainer, agent: int) -> list[torch.Tensor]:

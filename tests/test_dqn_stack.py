@@ -3,7 +3,7 @@
 import numpy as np
 import torch
 
-from oymb.agent import DQNStack, FusedAdam
+from oymb.dqn_stack import DQNStack, FusedAdam
 from oymb.buffer import Transitions
 
 

@@ -1,0 +1,77 @@
+"""The episode record: each agent's episode count, successes and one tidy row per episode."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+COLUMNS = [
+    "task", "variant", "run", "episode", "steps", "success", "cumulative_successes",
+    "epsilon", "lam", "nonzero_fraction", "real_fraction", "her_fraction", "loss",
+]
+"""The results CSV's columns (README, "The command line", says what each holds)."""
+
+STEP_MEANS = ("loss", "nonzero_fraction", "real_fraction", "her_fraction")
+"""Per-step quantities summed over an episode and reported as its mean."""
+
+
+class EpisodeRecord:
+    """Per agent: episodes finished, real-goal successes, the running episode's step sums,
+    and a row for every finished episode."""
+
+    def __init__(self, task: str, agents: list[tuple[str, int]]):
+        n = len(agents)
+        self.task, self.agents = task, agents
+        self.episode = np.zeros(n, np.int64)
+        """Episodes each agent has finished (the index of its running episode)."""
+        self.successes = np.zeros(n, np.int64)
+        self.steps = np.zeros(n, np.int64)
+        """Steps of each agent's running episode."""
+        self.sums = np.zeros((n, len(STEP_MEANS)))
+        """Each agent's running sums of ``STEP_MEANS``."""
+        self.rows: list[dict] = []
+
+    def add_step(self, agents: slice | np.ndarray, per_step: np.ndarray) -> None:
+        """One step of ``agents``: ``per_step`` holds their ``STEP_MEANS``, one row each."""
+        self.steps[agents] += 1
+        self.sums[agents] += per_step
+
+    def finish(self, a: int, success: bool, epsilon: float, lam: float) -> dict:
+        """Close agent ``a``'s running episode, played at ``epsilon`` and ``lam``; its row."""
+        variant, run = self.agents[a]
+        steps, means = int(self.steps[a]), self.sums[a] / self.steps[a]
+        self.successes[a] += int(success)
+        row = {
+            "task": self.task,
+            "variant": variant,
+            "run": run,
+            "episode": int(self.episode[a]),
+            "steps": steps,
+            "success": int(success),
+            "cumulative_successes": int(self.successes[a]),
+            "epsilon": epsilon,
+            "lam": lam,
+            **{name: float(m) for name, m in zip(STEP_MEANS, means)},
+        }
+        self.rows.append(row)
+        self.episode[a] += 1
+        self.steps[a], self.sums[a] = 0, 0.0
+        return row
+
+    def frame(self) -> pd.DataFrame:
+        """One row per (variant, run, episode) finished so far, in that order."""
+        frame = pd.DataFrame(self.rows, columns=COLUMNS)
+        return frame.sort_values(["variant", "run", "episode"], kind="stable").reset_index(drop=True)
+
+    def state_dict(self) -> dict:
+        return {
+            "episode": self.episode.copy(), "successes": self.successes.copy(),
+            "steps": self.steps.copy(), "sums": self.sums.copy(),
+            "rows": {c: np.array([r[c] for r in self.rows]) for c in COLUMNS},
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.episode[:], self.successes[:] = state["episode"], state["successes"]
+        self.steps[:], self.sums[:] = state["steps"], state["sums"]
+        columns = {c: state["rows"][c].tolist() for c in COLUMNS}
+        self.rows = [dict(zip(COLUMNS, values)) for values in zip(*columns.values())]

@@ -1,0 +1,99 @@
+"""Result files: atomic writes, and results whose JSON records the SHA-256 of their CSV."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import pandas as pd
+
+UMASK = os.umask(0)
+os.umask(UMASK)
+
+
+class ResultError(Exception):
+    """A result or checkpoint file that cannot be written or trusted; the message says which."""
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` so that ``path`` is either absent, the old file, or complete.
+
+    A failed write (a full disk, an I/O error, no permission) raises ``ResultError`` naming
+    the path and leaves the old file as it was.
+    """
+    path = Path(path)
+    tmp = None
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        os.chmod(tmp, 0o666 & ~UMASK)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as e:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+        raise ResultError(f"could not write {path}: {e.strerror or e}") from None
+    except BaseException:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    atomic_write_bytes(path, text.encode())
+
+
+def sha256_bytes(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def csv_bytes(frame: pd.DataFrame) -> bytes:
+    """A tidy CSV, floats in a fixed format so equal results give equal bytes."""
+    return frame.to_csv(index=False, float_format="%.10g", lineterminator="\n").encode()
+
+
+def write_csv(path: Path, frame: pd.DataFrame) -> str:
+    """Write ``frame`` as a CSV atomically; returns the file's SHA-256."""
+    data = csv_bytes(frame)
+    atomic_write_bytes(path, data)
+    return sha256_bytes(data)
+
+
+def write_json(path: Path, payload: dict) -> None:
+    atomic_write_text(path, json.dumps(payload, indent=2, sort_keys=True, default=str) + "\n")
+
+
+def write_result(csv: Path, meta: Path, frame: pd.DataFrame, payload: dict) -> None:
+    """The CSV, then its JSON (``payload`` plus the CSV's SHA-256). If the JSON cannot be
+    written the new CSV is removed again, so no CSV is ever left without its JSON."""
+    digest = write_csv(csv, frame)
+    try:
+        write_json(meta, {**payload, "csv_sha256": digest})
+    except ResultError:
+        csv.unlink(missing_ok=True)
+        raise
+
+
+def verified_csv(csv: Path, meta: Path) -> Path:
+    """``csv`` if it is what its JSON ``meta`` says was written; else ``ResultError``."""
+    try:
+        expected = json.loads(Path(meta).read_text())["csv_sha256"]
+        data = Path(csv).read_bytes()
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ResultError(f"cannot verify {csv} against {meta}: {e}") from None
+    if sha256_bytes(data) != expected:
+        raise ResultError(
+            f"{csv} does not match the SHA-256 recorded in {meta} (edited or damaged); "
+            "restore it or train it again"
+        )
+    return Path(csv)
+
+
+def read_verified_csv(csv: Path, meta: Path) -> pd.DataFrame:
+    """The results in ``csv`` after checking them against ``meta``'s SHA-256."""
+    return pd.read_csv(verified_csv(csv, meta))
