@@ -17,9 +17,9 @@ import time
 import numpy as np
 import torch
 
+from oymb.config import TrainConfig
 from oymb.run import DEFAULT_THREADS
 from oymb.tasks import get_task, make_goal_env
-from oymb.config import TrainConfig
 from oymb.trainer import LockstepTrainer
 
 GIB = 2**30

@@ -155,8 +155,9 @@ class Checkpoints:
                 self.remove()
                 return False
             raise CheckpointError(
-                f"checkpoint {self.dir} was made by a different config or code version (or checkpoint format); "
-                "use the same command and code to resume, or pass --replace-stale to start afresh"
+                f"checkpoint {self.dir} was made by a different config or code version "
+                "(or checkpoint format); use the same command and code to resume, "
+                "or pass --replace-stale to start afresh"
             )
         entries = manifest["files"]
         states, problem = self._verified(entries)

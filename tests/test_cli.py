@@ -6,8 +6,8 @@ import sys
 
 import pandas as pd
 
-from oymb.tasks import TASKS
 from oymb.episodes import COLUMNS
+from oymb.tasks import TASKS
 
 REQUIRED = ["task", "variant", "run", "episode", "steps", "success", "cumulative_successes",
             "epsilon", "lam", "nonzero_fraction", "loss"]

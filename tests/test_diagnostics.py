@@ -1,7 +1,7 @@
 """Figure 1's diagnostic: the non-zero-reward share of minibatches drawn after each episode."""
 
-from oymb.diagnostics import composition_trace
 from oymb.config import TrainConfig
+from oymb.diagnostics import composition_trace
 from oymb.schedules import ManualSchedule
 
 

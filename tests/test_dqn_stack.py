@@ -3,8 +3,8 @@
 import numpy as np
 import torch
 
-from oymb.dqn_stack import DQNStack, FusedAdam
 from oymb.buffer import Transitions
+from oymb.dqn_stack import DQNStack, FusedAdam
 
 
 def random_batch(rng, agents=3, batch=16, obs_dim=5, goal_dim=2, actions=4) -> Transitions:

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from oymb.cli import main
-from oymb.run import train
 from oymb.config import TrainConfig
+from oymb.run import train
 
 TRAIN = [sys.executable, "-m", "oymb", "train", "--task", "robo-medium", "--runs", "2",
          "--episodes", "50", "--checkpoint-every", "0.2"]  # ~25 checkpoints here; "late" kills at 10

@@ -5,11 +5,11 @@ import pandas as pd
 import pytest
 import torch
 
-from oymb.run import train
-from oymb.tasks import make_goal_env
 from oymb.config import TrainConfig, agent_seed
 from oymb.divergence import DivergenceError
 from oymb.episodes import COLUMNS
+from oymb.run import train
+from oymb.tasks import make_goal_env
 from oymb.trainer import LockstepTrainer
 
 
