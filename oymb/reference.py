@@ -1,0 +1,137 @@
+"""The paper's algorithm for one agent, written plainly: DQN + HER, sampled by OYMB or uniformly.
+
+Read this first (docs/design.md says why each choice). It is one loop in the manner of
+CleanRL's ``dqn.py``: an ``nn.Module``, ``torch.optim.Adam`` and autograd, on the project's own
+memory (``HerReplayMemory``) and sampler (``draw``, the OYMB box). ``oymb.trainer`` computes
+the same thing for many agents at once, with speed-ups; ``tests/test_reference.py`` trains both
+from one seed and checks that actions, losses and weights agree.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import NamedTuple
+
+import numpy as np
+import pandas as pd
+import torch
+from torch import nn
+
+from oymb.buffer import HerReplayMemory
+from oymb.config import TrainConfig, agent_seed
+from oymb.dqn_stack import init_layers
+from oymb.episodes import COLUMNS, STEP_MEANS
+from oymb.sampler import draw
+from oymb.schedules import Schedule
+from oymb.tasks import get_task, make_goal_env
+
+
+class QNetwork(nn.Module):
+    """Q(s || g, .): dense ReLU layers on inputs scaled to [-1, 1] by the spaces' bounds."""
+
+    def __init__(self, low: np.ndarray, high: np.ndarray, hidden: tuple[int, ...], n_actions: int,
+                 seed: int):
+        super().__init__()
+        sizes = [len(low), *hidden, n_actions]
+        self.register_buffer("centre", torch.as_tensor((high + low) / 2, dtype=torch.float32))
+        self.register_buffer("half_range", torch.as_tensor((high - low) / 2, dtype=torch.float32))
+        self.layers = nn.ModuleList(nn.Linear(i, o) for i, o in zip(sizes[:-1], sizes[1:]))
+        params = init_layers(sizes, seed)  # nn.Linear's initialisation, from the run's seed
+        with torch.no_grad():
+            for layer, w, b in zip(self.layers, params[::2], params[1::2]):
+                layer.weight.copy_(w.T)
+                layer.bias.copy_(b[0])
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = (x - self.centre) / self.half_range
+        for layer in self.layers[:-1]:
+            x = torch.relu(layer(x))
+        return self.layers[-1](x)
+
+
+class ReferenceRun(NamedTuple):
+    frame: pd.DataFrame
+    """One row per episode, the lockstep trainer's columns."""
+    network: QNetwork
+    actions: list[int]
+    """Every action taken, in order."""
+    losses: list[float]
+    """Every update's TD loss (before its Adam step), in order."""
+
+
+def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
+                    schedule: Schedule | None = None) -> ReferenceRun:
+    """Train run ``run`` of ``config`` under ``variant`` (``oymb`` or ``her``) alone."""
+    config = config.resolve()
+    task = get_task(config.task)
+    seed = agent_seed(config.seed, run)
+    env = make_goal_env(config.task)
+    spaces = env.observation_space
+    low = np.concatenate([spaces["observation"].low, spaces["desired_goal"].low])
+    high = np.concatenate([spaces["observation"].high, spaces["desired_goal"].high])
+    n_actions = int(env.action_space.n)
+    q_network = QNetwork(low, high, task.dqn.hidden, n_actions, seed)
+    target_network = copy.deepcopy(q_network)
+    optimizer = torch.optim.Adam(q_network.parameters(), lr=task.dqn.learning_rate)
+    memory = HerReplayMemory(env, 1, config.capacity, task.episode_length, config.her_strategy,
+                             config.her_k)
+    rng = np.random.default_rng(seed)  # the agent's own stream: actions, minibatches, HER
+    epsilon = config.epsilon_schedule()
+    schedule = schedule or config.schedule()
+    lam = schedule.initial() if variant == "oymb" else 0.0  # lambda 0: vanilla HER (uniform)
+    B, gamma = config.batch_size, task.dqn.gamma
+    rows, actions, losses, successes = [], [], [], 0
+
+    for episode in range(config.episodes):
+        obs, _ = env.reset(seed=seed if episode == 0 else None)
+        memory.start_episode(0, obs["achieved_goal"])
+        goal = obs["desired_goal"]
+        sums, steps = np.zeros(4), 0
+        while True:
+            u = rng.random(2 + B)  # explore?, the random action, the minibatch's uniforms
+            if u[0] < epsilon(episode):
+                action = int(np.floor(u[1] * n_actions))
+            else:
+                with torch.no_grad():
+                    x = torch.from_numpy(np.concatenate([obs["observation"], goal]))
+                    action = int(q_network(x).argmax())
+            next_obs, reward, terminated, truncated, _ = env.step(action)
+            memory.add(np.array([0]), obs["observation"][None], goal[None], np.array([action]),
+                       np.array([reward], np.float32), next_obs["observation"][None],
+                       np.array([terminated], np.float32), next_obs["achieved_goal"][None])
+
+            # one Adam step on a minibatch: the OYMB box at lambda, the rest uniform
+            drawn = draw(memory, np.array([lam]), u[None, 2:])
+            batch = memory.gather(drawn.indices)
+            s = torch.from_numpy(np.concatenate([batch.obs[0], batch.goal[0]], axis=1))
+            s_next = torch.from_numpy(np.concatenate([batch.next_obs[0], batch.goal[0]], axis=1))
+            reward_b, done_b = torch.from_numpy(batch.reward[0]), torch.from_numpy(batch.terminated[0])
+            with torch.no_grad():  # bootstrap through truncation, not through termination
+                td_target = reward_b + gamma * (1 - done_b) * target_network(s_next).max(dim=1).values
+            q_taken = q_network(s).gather(1, torch.from_numpy(batch.action[0])[:, None]).squeeze(1)
+            loss = nn.functional.mse_loss(q_taken, td_target)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+
+            actions.append(action)
+            losses.append(loss.item())
+            sums += (loss.item(), (batch.reward[0] > 0).mean(), drawn.n_real[0] / B, drawn.n_her[0] / B)
+            steps += 1
+            obs = next_obs
+            if terminated or truncated:
+                break
+
+        memory.end_episode(0, rng)  # HER: store the episode again under relabelled goals
+        target_network.load_state_dict(q_network.state_dict())
+        successes += int(reward == 1.0)
+        rows.append({
+            "task": config.task, "variant": variant, "run": run, "episode": episode, "steps": steps,
+            "success": int(reward == 1.0), "cumulative_successes": successes,
+            "epsilon": float(epsilon(episode)), "lam": lam if variant == "oymb" else float("nan"),
+            **dict(zip(STEP_MEANS, sums / steps)),
+        })
+        if variant == "oymb":
+            lam = float(schedule.next(np.array([lam]), np.array([episode + 1]))[0])
+    env.close()
+    return ReferenceRun(pd.DataFrame(rows, columns=COLUMNS), q_network, actions, losses)
