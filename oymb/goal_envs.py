@@ -1,4 +1,4 @@
-"""Goal-env wrappers (SPEC section 2): the gymnasium-robotics / Stable-Baselines3 HER convention.
+"""Goal-env wrappers (docs/design.md, "Goals"): the gymnasium-robotics / Stable-Baselines3 convention.
 
 Each wrapper turns a task's environment into a ``Dict`` observation with keys ``observation``,
 ``achieved_goal`` and ``desired_goal``, gives a vectorised ``compute_reward`` (1 on success,
@@ -8,6 +8,7 @@ for another goal (used by HER relabelling).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -39,6 +40,8 @@ class GoalEnv(gym.Wrapper):
 
     goal_space: spaces.Box
     desired: np.ndarray
+    ends_on_success: bool = False
+    """Whether meeting the real goal ends the episode (where the base env does not end it)."""
 
     def __init__(self, env: gym.Env):
         super().__init__(env)
@@ -89,6 +92,7 @@ class GoalEnv(gym.Wrapper):
         achieved = self.achieved_goal(obs, terminated)
         success = self.is_success(achieved)
         info["is_success"] = success
+        terminated = terminated or (success and self.ends_on_success)
         return self._dict(obs, achieved), float(success), terminated, truncated, info
 
 
@@ -170,3 +174,36 @@ class LunarLanderGoalEnv(GoalEnv):
     def is_success(self, achieved_goal: np.ndarray) -> bool:
         (x, y, landed), d = achieved_goal.tolist(), self._desired
         return abs(x - d[0]) <= LANDER_TOLERANCE and abs(y - d[1]) <= LANDER_TOLERANCE and landed == d[2]
+
+
+class LunarLanderTouchdownGoalEnv(LunarLanderGoalEnv):
+    """LunarLander, touchdown: achieved goal = [x, y, contact], the real goal [0, 0, 1].
+
+    ``contact`` is 1 while both legs touch the ground (observation entries 6 and 7), so the
+    real goal is met on the first step with both legs down within ``LANDER_TOLERANCE`` of the
+    pad's centre in x and y; that step ends the episode.
+    """
+
+    ends_on_success = True
+
+    def contact(self, obs: np.ndarray) -> bool:
+        return obs[6] == 1.0 and obs[7] == 1.0
+
+    def achieved_goal(self, obs: np.ndarray, terminated: bool) -> np.ndarray:
+        return np.array((obs[0], obs[1], self.contact(obs)), dtype=np.float32)
+
+
+GENTLE_SPEED = 0.2
+"""Speed (norm of observation entries 2 and 3) below which a touchdown counts as gentle."""
+GENTLE_ANGLE = 0.2
+"""|angle| (observation entry 4) below which a touchdown counts as upright."""
+
+
+class LunarLanderGentleGoalEnv(LunarLanderTouchdownGoalEnv):
+    """LunarLander, gentle touchdown (the paper's "gently lowering a vehicle down to a landing
+    pad"): as touchdown, but ``contact`` counts only while the lander is also slow
+    (speed < ``GENTLE_SPEED``) and upright (|angle| < ``GENTLE_ANGLE``)."""
+
+    def contact(self, obs: np.ndarray) -> bool:
+        slow = math.hypot(obs[2], obs[3]) < GENTLE_SPEED
+        return super().contact(obs) and slow and abs(obs[4]) < GENTLE_ANGLE

@@ -1,4 +1,4 @@
-"""What the paper claims (SPEC section 5): compared against, never tuned towards."""
+"""What the paper claims (docs/design.md, "Claims and verdicts"): compared against, never tuned towards."""
 
 from __future__ import annotations
 
@@ -22,6 +22,9 @@ CLAIMS: dict[str, Claim] = {
     "robo-medium": Claim("at least as well", 1.0, True),
     "robo-hard": Claim("over four times as often; HER-only diverges", 4.0, False),
 }
+"""The paper's claim for each of its five tasks."""
+CLAIMS["lunarlander-touchdown"] = CLAIMS["lunarlander-gentle"] = CLAIMS["lunarlander"]
+"""LunarLander's claim, whichever success definition judges it."""
 
 
 def verdict(claim: Claim, ratio: float, low: float, high: float) -> str:

@@ -9,15 +9,18 @@ import pandas as pd
 
 from oymb import robo
 from oymb.paper import CLAIMS, verdict
-from oymb.result_files import atomic_write_text, write_csv
-from oymb.tasks import TASKS
+from oymb.result_files import atomic_write_text, read_verified_csv, write_csv
+from oymb.tasks import PAPER_TASKS, TASKS
 
 BOOTSTRAP_SAMPLES = 10_000
 
 
-def load_results(results_dir: Path | str, tasks=tuple(TASKS)) -> pd.DataFrame:
-    """All tasks' per-episode results in one frame."""
-    return pd.concat([pd.read_csv(Path(results_dir) / f"{t}.csv") for t in tasks], ignore_index=True)
+def load_results(results_dir: Path | str, tasks=PAPER_TASKS) -> pd.DataFrame:
+    """The tasks' per-episode results in one frame, each CSV checked against the SHA-256 its
+    JSON records (``ResultError`` for one that was edited or damaged)."""
+    folder = Path(results_dir)
+    return pd.concat([read_verified_csv(folder / f"{t}.csv", folder / f"{t}.json") for t in tasks],
+                     ignore_index=True)
 
 
 def final_successes(frame: pd.DataFrame) -> pd.DataFrame:
@@ -78,7 +81,7 @@ def hyperparameter_table() -> pd.DataFrame:
             "learning_rate": t.dqn.learning_rate, "gamma": t.dqn.gamma,
             "epsilon": f"{t.dqn.epsilon_start} -> {t.dqn.epsilon_end}",
         }
-        for t in TASKS.values()
+        for t in map(TASKS.get, PAPER_TASKS)
     ])
 
 

@@ -1,4 +1,4 @@
-"""The task table (paper Table 3, SPEC section 4): the one place each task's settings live."""
+"""The task table (paper Table 3; docs/design.md, "Tasks"): the one place each task's settings live."""
 
 from __future__ import annotations
 
@@ -6,21 +6,28 @@ from dataclasses import dataclass, field
 
 import gymnasium as gym
 
-from oymb.goal_envs import GoalEnv, LunarLanderGoalEnv, MountainCarGoalEnv, RoboGoalEnv
+from oymb.goal_envs import (
+    GoalEnv,
+    LunarLanderGentleGoalEnv,
+    LunarLanderGoalEnv,
+    LunarLanderTouchdownGoalEnv,
+    MountainCarGoalEnv,
+    RoboGoalEnv,
+)
 
 
 @dataclass(frozen=True)
 class DQNSettings:
-    """DQN hyperparameters: the paper's where it gives them, SPEC section 4's defaults otherwise."""
+    """DQN hyperparameters: the paper's where it gives them, ours otherwise (docs/design.md, "DQN")."""
 
     hidden: tuple[int, ...] = (64, 32)
     """Hidden layer widths of the dense ReLU network (paper)."""
     batch_size: int = 64
     """Minibatch size of the one Adam step per environment step (paper)."""
     learning_rate: float = 1e-3
-    """Adam learning rate (SPEC default)."""
+    """Adam learning rate (ours)."""
     gamma: float = 0.99
-    """Discount factor (SPEC default)."""
+    """Discount factor (ours)."""
     epsilon_start: float = 1.0
     """Initial exploration rate (paper)."""
     epsilon_end: float = 0.01
@@ -59,8 +66,18 @@ TASKS: dict[str, Task] = {
         Task("robo-easy", "oymb/RoboEasy-v0", RoboGoalEnv, 150, 250, 5, 0.25, 1.0, 0.25),
         Task("robo-medium", "oymb/RoboMedium-v0", RoboGoalEnv, 150, 250, 5, 0.25, 1.0, 0.25),
         Task("robo-hard", "oymb/RoboHard-v0", RoboGoalEnv, 300, 250, 5, 0.25, 1.0, 0.25),
+        Task("lunarlander-touchdown", "LunarLander-v3", LunarLanderTouchdownGoalEnv, 1000, 1000, 15,
+             0.65, 0.996, 0.01),
+        Task("lunarlander-gentle", "LunarLander-v3", LunarLanderGentleGoalEnv, 1000, 1000, 15,
+             0.65, 0.996, 0.01),
     )
 }
+
+PAPER_TASKS: tuple[str, ...] = (
+    "lunarlander", "mountaincar", "robo-easy", "robo-medium", "robo-hard",
+)
+"""The paper's five tasks (its Table 3); the other two are LunarLander under other success
+definitions (docs/design.md, "Three LunarLander successes")."""
 
 ROBO_GOALS: dict[str, str] = {"oymb/RoboEasy-v0": "easy", "oymb/RoboMedium-v0": "medium",
                               "oymb/RoboHard-v0": "hard"}
@@ -76,7 +93,7 @@ def get_task(name: str) -> Task:
 
 
 def make_goal_env(name: str, render_mode: str | None = None) -> GoalEnv:
-    """Build task ``name`` as a goal env with its time limit (SPEC sections 2 and 4)."""
+    """Build task ``name`` as a goal env with its time limit (docs/design.md, "Goals" and "Tasks")."""
     task = get_task(name)
     env = gym.make(
         task.env_id,

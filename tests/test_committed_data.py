@@ -7,14 +7,15 @@ import numpy as np
 import pandas as pd
 
 from oymb.report import load_results, results_table
-from oymb.tasks import TASKS
+from oymb.tasks import PAPER_TASKS, TASKS
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 
 
 def test_every_task_is_committed_at_paper_scale_with_provenance():
     commits = set()
-    for name, task in TASKS.items():
+    for name in PAPER_TASKS:
+        task = TASKS[name]
         frame = pd.read_csv(DATA / "results" / f"{name}.csv")
         meta = json.loads((DATA / "results" / f"{name}.json").read_text())
         assert meta["config"]["runs"] == task.runs and meta["config"]["episodes"] == task.episodes

@@ -1,4 +1,4 @@
-"""The five tasks as goal envs (SPEC section 2)."""
+"""The tasks as goal envs (docs/design.md, "Goals")."""
 
 import gymnasium as gym
 import numpy as np
@@ -113,3 +113,39 @@ def test_int_discrete_accepts_exactly_what_discrete_accepts():
         fast = IntDiscrete(space)
         for x in (-2, -1, 0, 2, 3, 4, np.int64(2), np.int64(7), 1.0, True, "1"):
             assert fast.contains(x) == space.contains(x), x
+
+
+def touchdown_steps(name: str, policy: str, seeds: range):
+    """Per step of each episode: (compute_reward under the real goal, the definition read off
+    a plain LunarLander-v3 fed the same seed and actions), and whether the episode ended."""
+    goal_env, plain = make_goal_env(name), gym.make("LunarLander-v3")
+    rng = np.random.default_rng(0)
+    steps = []
+    for seed in seeds:
+        obs, _ = goal_env.reset(seed=seed)
+        raw, _ = plain.reset(seed=seed)
+        while True:
+            action = heuristic(plain.unwrapped, raw) if policy == "heuristic" else rng.integers(4)
+            obs, reward, terminated, truncated, info = goal_env.step(action)
+            raw, _, raw_terminated, raw_truncated, _ = plain.step(action)
+            lander = plain.unwrapped
+            down = all(leg.ground_contact for leg in lander.legs)
+            if name == "lunarlander-gentle":
+                vx, vy, angle = raw[2], raw[3], raw[4]
+                down = down and np.hypot(vx, vy) < 0.2 and abs(angle) < 0.2
+            real = down and abs(raw[0]) <= 0.2 and abs(raw[1]) <= 0.2
+            computed = goal_env.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+            assert computed == reward
+            steps.append((bool(computed == 1.0), bool(real)))
+            assert terminated == (raw_terminated or real)  # success ends the episode
+            if terminated or truncated:
+                break
+    return steps
+
+
+@pytest.mark.parametrize("name", ["lunarlander-touchdown", "lunarlander-gentle"])
+@pytest.mark.parametrize("policy,least", [("heuristic", 10), ("random", 1)])
+def test_touchdown_rewards_agree_with_the_plain_lander(name, policy, least):
+    steps = touchdown_steps(name, policy, range(40))
+    assert all(c == r for c, r in steps)
+    assert sum(r for _, r in steps) >= least  # the definitions are met, not vacuously agreed

@@ -104,6 +104,9 @@ BAD_INPUTS = [
     (["--task", "robo-easy", "--capacity", "400", "--batch-size", "500"],
      "batch_size 500 is larger than the memory capacity 400"),
     (["--task", "robo-easy", "--capacity", "100"], "capacity 100 is too small; need at least 300"),
+    (["--task", "robo-easy", "--epsilon-horizon", "0"], "epsilon_horizon must lie in (0, 1], got 0.0"),
+    (["--task", "robo-easy", "--epsilon-horizon", "1.5"], "epsilon_horizon must lie in (0, 1], got 1.5"),
+    (["--task", "robo-easy", "--first-run", "-1"], "'-1' must be a non-negative integer"),
 ]
 
 

@@ -8,7 +8,7 @@ import pytest
 
 from oymb.paper import CLAIMS, Claim, verdict
 from oymb.report import final_successes, hyperparameter_table, lidar_table, ratio_with_ci, to_markdown
-from oymb.tasks import TASKS
+from oymb.tasks import PAPER_TASKS, TASKS
 
 
 def test_final_successes_take_each_runs_last_episode():
@@ -44,7 +44,7 @@ def test_verdict_rule():
 
 def test_tables_read_the_single_sources():
     table3 = hyperparameter_table()
-    assert table3.set_index("task")["lambda"].to_dict() == {t: v.lam for t, v in TASKS.items()}
+    assert table3.set_index("task")["lambda"].to_dict() == {t: TASKS[t].lam for t in PAPER_TASKS}
     assert lidar_table().to_dict("list") == {
         "squares_away": ["1", "2", "3", ">=4"], "reading_low": [10, 31, 81, 151],
         "reading_high": [30, 80, 150, 300],

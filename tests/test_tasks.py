@@ -1,10 +1,10 @@
-"""The task table, pinned to SPEC section 4 and paper Table 3."""
+"""The task table, pinned to paper Table 3 (docs/design.md, "Tasks")."""
 
 import pytest
 
-from oymb.tasks import TASKS, get_task, make_goal_env
+from oymb.tasks import PAPER_TASKS, TASKS, get_task, make_goal_env
 
-SPEC = {  # name: (episode length, episodes, runs, lambda, delta, lambda limit)
+TABLE3 = {  # name: (episode length, episodes, runs, lambda, delta, lambda limit)
     "lunarlander": (1000, 1000, 15, 0.65, 0.996, 0.01),
     "mountaincar": (250, 250, 10, 0.05, 1, 0.05),
     "robo-easy": (150, 250, 5, 0.25, 1, 0.25),
@@ -13,9 +13,13 @@ SPEC = {  # name: (episode length, episodes, runs, lambda, delta, lambda limit)
 }
 
 
-def test_task_table_is_the_spec_table():
-    assert list(TASKS) == list(SPEC)
-    for name, row in SPEC.items():
+def test_task_table_is_the_papers_table():
+    assert PAPER_TASKS == tuple(TABLE3)
+    # the two other LunarLander success definitions train under LunarLander's settings
+    assert list(TASKS) == [*TABLE3, "lunarlander-touchdown", "lunarlander-gentle"]
+    rows = {**TABLE3, "lunarlander-touchdown": TABLE3["lunarlander"],
+            "lunarlander-gentle": TABLE3["lunarlander"]}
+    for name, row in rows.items():
         t = TASKS[name]
         assert (t.episode_length, t.episodes, t.runs, t.lam, t.delta, t.lam_limit) == row
         assert t.dqn.hidden == (64, 32) and t.dqn.batch_size == 64

@@ -123,3 +123,23 @@ def test_non_finite_values_stop_the_run_naming_the_agent():
     trainer.dqn.params[0][3].fill_(float("nan"))  # agent 3 is (oymb, 1)
     with pytest.raises(DivergenceError, match="robo-easy, variant oymb, run 1, episode 0"):
         trainer.step()
+
+
+def test_a_job_split_into_chunks_of_runs_gives_the_unsplit_jobs_rows(tmp_path):
+    whole = LockstepTrainer(TrainConfig("robo-medium", runs=4, episodes=5)).run()
+    chunks = [LockstepTrainer(TrainConfig("robo-medium", runs=2, episodes=5, first_run=f)).run()
+              for f in (0, 2)]
+    joined = pd.concat(chunks).sort_values(["variant", "run", "episode"], kind="stable")
+    pd.testing.assert_frame_equal(joined.reset_index(drop=True), whole)
+    assert sorted(set(chunks[1].run)) == [2, 3]
+
+
+def test_epsilon_horizon_one_is_the_whole_run_and_a_fifth_reaches_the_floor_early():
+    config = TrainConfig("robo-easy", runs=1, episodes=10, variants=("her",))
+    default = LockstepTrainer(config).run()
+    explicit = LockstepTrainer(TrainConfig("robo-easy", runs=1, episodes=10, variants=("her",),
+                                           epsilon_horizon=1.0)).run()
+    pd.testing.assert_frame_equal(default, explicit)
+    fast = LockstepTrainer(TrainConfig("robo-easy", runs=1, episodes=10, variants=("her",),
+                                       epsilon_horizon=0.2)).run()
+    assert fast.epsilon.round(6).tolist() == [1.0] + [0.01] * 9
