@@ -4,7 +4,10 @@ PYTHON ?= python3.11
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
-SOURCES := $(wildcard oymb/*.py)
+# what each notebook's outputs depend on: training code decides results (its list, from the
+# imports of oymb/trainer.py, is what the results' fingerprint hashes), analysis code only tables and figures
+TRAINING_SOURCES := $(shell $(PYTHON) oymb/provenance.py)
+ANALYSIS_SOURCES := oymb/report.py oymb/plots.py oymb/paper.py oymb/result_files.py
 TASKS := lunarlander mountaincar robo-easy robo-medium robo-hard
 PAPERMILL = $(PY) -m papermill --no-progress-bar --log-output -k python3
 # the smoke pipeline: every notebook, a few short episodes
@@ -36,19 +39,21 @@ bench: setup
 
 # pipeline(ROOT, TASK_ARGS, FIGURE1_ARGS): the rules that build ROOT/{notebooks,results,figures,tables}
 define pipeline
-$(1)/notebooks/task-%.ipynb: notebooks/task.ipynb $(SOURCES) | $(STAMP)
+$(1)/notebooks/task-%.ipynb: notebooks/task.ipynb $(TRAINING_SOURCES) | $(STAMP)
 	mkdir -p $(1)/notebooks $(1)/results $(1)/figures
 	$(PAPERMILL) $$< $$@ -p task $$* -p root $(1) $(2)
 
-$(1)/notebooks/figure1.ipynb: notebooks/figure1.ipynb $(SOURCES) | $(STAMP)
+$(1)/notebooks/figure1.ipynb: notebooks/figure1.ipynb $(TRAINING_SOURCES) oymb/diagnostics.py \
+		$(ANALYSIS_SOURCES) | $(STAMP)
 	mkdir -p $(1)/notebooks $(1)/results $(1)/figures
 	$(PAPERMILL) $$< $$@ -p root $(1) $(3)
 
-$(1)/notebooks/robo.ipynb: notebooks/robo.ipynb $(SOURCES) | $(STAMP)
+$(1)/notebooks/robo.ipynb: notebooks/robo.ipynb oymb/robo.py $(ANALYSIS_SOURCES) | $(STAMP)
 	mkdir -p $(1)/notebooks $(1)/figures $(1)/tables
 	$(PAPERMILL) $$< $$@ -p root $(1)
 
-$(1)/notebooks/report.ipynb: notebooks/report.ipynb $(foreach t,$(TASKS),$(1)/notebooks/task-$(t).ipynb) $(SOURCES) | $(STAMP)
+$(1)/notebooks/report.ipynb: notebooks/report.ipynb $(foreach t,$(TASKS),$(1)/notebooks/task-$(t).ipynb) \
+		$(ANALYSIS_SOURCES) | $(STAMP)
 	mkdir -p $(1)/notebooks $(1)/figures $(1)/tables
 	$(PAPERMILL) $$< $$@ -p root $(1)
 

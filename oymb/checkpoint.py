@@ -142,16 +142,16 @@ class Checkpoints:
         damaged file later in the chain costs the checkpoints from it on; ``say`` gets one
         line saying which file and how much work is redone.
         """
-        if not self.dir.exists():
+        if not self.manifest.exists():  # none yet (a kill before the first manifest was written)
             return False
-        if not self.manifest.exists():
-            return self._unusable(f"checkpoint folder {self.dir} has no manifest", replace_stale)
         try:
             manifest = self._read_manifest()
         except CheckpointError as e:
-            return self._unusable(str(e).split(";")[0], replace_stale)
+            return self._unusable(str(e).split(";")[0], replace_stale, say)
         if manifest.get("format") != FORMAT or manifest.get("identity") != self.identity:
             if replace_stale:
+                say(f"checkpoint {self.dir} is of another config or code version: "
+                    "starting afresh (--replace-stale)")
                 self.remove()
                 return False
             raise CheckpointError(
@@ -162,11 +162,11 @@ class Checkpoints:
         entries = manifest["files"]
         states, problem = self._verified(entries)
         if not states:
-            return self._unusable(f"no checkpoint in {self.dir} verifies: {problem}", replace_stale)
+            return self._unusable(f"no checkpoint in {self.dir} verifies: {problem}", replace_stale, say)
         try:
             trainer.load_state_dicts([s["trainer"] for s in states])
         except Exception as e:  # verified bytes that still do not fit this trainer
-            return self._unusable(f"checkpoint {self.dir} does not fit this job ({e})", replace_stale)
+            return self._unusable(f"checkpoint {self.dir} does not fit this job ({e})", replace_stale, say)
         self.entries = entries[: len(states)]
         if problem:
             lost = entries[-1].get("episodes_done", "?")
@@ -176,9 +176,10 @@ class Checkpoints:
         self.elapsed = states[-1]["elapsed"]
         return True
 
-    def _unusable(self, why: str, replace_stale: bool) -> bool:
+    def _unusable(self, why: str, replace_stale: bool, say=print) -> bool:
         if not replace_stale:
             raise CheckpointError(f"{why}; pass --replace-stale to start afresh")
+        say(f"{why}: starting afresh (--replace-stale)")
         self.remove()
         return False
 

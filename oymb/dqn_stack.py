@@ -1,4 +1,5 @@
-"""A stack of independent DQN agents trained as one batch (paper section 5.2, SPEC section 4).
+"""A stack of independent DQN agents trained as one batch (paper section 5.2;
+docs/design.md, "DQN settings" and "Lockstep training").
 
 Agent ``a``'s parameters are slice ``a`` of every tensor; forward passes use batched matrix
 products, the loss is the sum of per-agent mean-squared TD errors and Adam is elementwise,
@@ -64,7 +65,7 @@ class FusedAdam:
     """Adam (torch's fused CPU kernel) over fixed parameters and their fixed gradient tensors.
 
     The same arithmetic as ``torch.optim.Adam(params, lr, fused=True)``, bit for bit, without
-    its per-step Python bookkeeping (measured: half of its time at this size). The moment
+    its per-step Python bookkeeping, which costs as much as the arithmetic here. The moment
     estimates are flat tensors, one view per parameter; one step count serves them all.
     """
 

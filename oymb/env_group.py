@@ -17,8 +17,8 @@ from oymb.tasks import get_task, make_goal_env
 class EnvRandom(np.random.Generator):
     """``np.random.default_rng(seed)``'s stream, with a faster scalar ``uniform``.
 
-    LunarLander draws two scalar uniforms per step; numpy's argument handling makes each
-    cost about 2.5 us. ``low + (high - low) * random()`` is numpy's own formula on the same
+    LunarLander draws two scalar uniforms per step, and numpy's argument handling costs more
+    than the draw. ``low + (high - low) * random()`` is numpy's own formula on the same
     double, so every number is the same; any other call (and any bounds numpy refuses) goes
     to numpy.
     """

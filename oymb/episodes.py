@@ -9,7 +9,7 @@ COLUMNS = [
     "task", "variant", "run", "episode", "steps", "success", "cumulative_successes",
     "epsilon", "lam", "nonzero_fraction", "real_fraction", "her_fraction", "loss",
 ]
-"""The results CSV's columns (README, "The command line", says what each holds)."""
+"""The results CSV's columns (README.md, "The command line", says what each holds)."""
 
 STEP_MEANS = ("loss", "nonzero_fraction", "real_fraction", "her_fraction")
 """Per-step quantities summed over an episode and reported as its mean."""

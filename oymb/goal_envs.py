@@ -21,7 +21,7 @@ from oymb import robo
 class IntDiscrete(spaces.Discrete):
     """``Discrete`` whose membership test of a Python int is a plain range check.
 
-    Gymnasium's builds ``np.iinfo`` on every call (about 4 us), and LunarLander and
+    Gymnasium's builds ``np.iinfo`` on every call (microseconds), and LunarLander and
     MountainCar assert membership on every step; other values get gymnasium's test.
     """
 

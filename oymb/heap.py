@@ -18,7 +18,7 @@ _MALLOC_TRIM = _load_malloc_trim()
 def trim_heap() -> None:
     """glibc's ``malloc_trim``: the update's short-lived tensors fragment the heap, and without
     it a paper-scale LunarLander run's memory grows until it is killed (REPORT.md, "Time and
-    memory"). It changes no number."""
+    memory on this machine"). It changes no number."""
     if _MALLOC_TRIM is not None:
         _MALLOC_TRIM(0)
 

@@ -1,4 +1,5 @@
-"""Robo: the paper's 10x10 maze with a noisy forward LIDAR (paper section 5.1, SPEC section 1).
+"""Robo: the paper's 10x10 maze with a noisy forward LIDAR (paper section 5.1;
+docs/design.md, "Robo").
 
 The maze, start, goals and LIDAR table below are the single source of these facts: the
 environment, its tests and the figures all read them.

@@ -3,7 +3,7 @@
 ``train(config, out)`` writes ``<out>/<task>.csv`` and ``<out>/<task>.json`` when, and only when,
 every run has finished. While it trains it checkpoints into ``<out>/.<task>.checkpoint/`` every
 ``checkpoint_every`` seconds and on SIGINT/SIGTERM; calling it again with the same config and
-``out`` resumes from the last verified checkpoint, bit for bit (README, "Resuming").
+``out`` resumes from the last verified checkpoint, bit for bit (README.md, "Resuming").
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from oymb.trainer import LockstepTrainer
 
 DEFAULT_THREADS = 1
 """Torch intra-op threads for training: one is fastest on a 2-vCPU machine and lets
-``make -j2`` train two tasks at once (REPORT.md, "Time and memory")."""
+``make -j2`` train two tasks at once (REPORT.md, "Time and memory on this machine")."""
 
 
 class JobError(Exception):
@@ -87,12 +87,15 @@ def finished_results(config: TrainConfig, out: Path, replace_stale: bool) -> pd.
         except ResultError as e:
             if not replace_stale:
                 raise JobError(f"{e}, or pass --replace-stale") from None
+            say(f"{config.task}: {e.args[0].split(';')[0]}: training it again (--replace-stale)")
             return None
     if not replace_stale:
         raise JobError(
             f"{meta} holds results of a different config or code version; "
             "use another --out, remove those files or pass --replace-stale"
         )
+    say(f"{config.task}: {meta} holds results of a different config or code version: "
+        "replacing them (--replace-stale)")
     return None
 
 
@@ -162,7 +165,9 @@ def _train_locked(config, out, checkpoint_every, progress, log_every, replace_st
         return done
     trainer = LockstepTrainer(config)
     checkpoints = Checkpoints(out, config.task, identity(config))
-    checkpoints.restore(trainer, replace_stale, say=say)
+    if checkpoints.restore(trainer, replace_stale, say=say):
+        say(f"{config.task}: resuming from {checkpoints.dir} "
+            f"({len(trainer.rows)}/{trainer.total_episodes} episodes done)")
     started = last_save = last_log = time.monotonic()
     bar = tqdm(total=trainer.total_episodes, initial=len(trainer.rows), desc=config.task,
                unit="episode", disable=None if progress is None else not progress)

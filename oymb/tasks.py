@@ -18,7 +18,7 @@ from oymb.goal_envs import (
 
 @dataclass(frozen=True)
 class DQNSettings:
-    """DQN hyperparameters: the paper's where it gives them, ours otherwise (docs/design.md, "DQN")."""
+    """DQN hyperparameters: the paper's, ours where it is silent (docs/design.md, "DQN settings")."""
 
     hidden: tuple[int, ...] = (64, 32)
     """Hidden layer widths of the dense ReLU network (paper)."""

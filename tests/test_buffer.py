@@ -1,4 +1,4 @@
-"""The HER replay memory: relabelling, pools and the ring (SPEC section 3)."""
+"""The HER replay memory: relabelling, pools and the ring (docs/design.md, "HER")."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Robo, pinned to SPEC section 1 from the outside."""
+"""Robo, pinned to docs/design.md, "Robo", from the outside."""
 
 import math
 import warnings
