@@ -1,0 +1,233 @@
+"""Checkpoints hold data only, are verified before use, have one writer, and lose nothing
+when a write fails (README, "Resuming")."""
+
+import errno
+import hashlib
+import json
+import pickle
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from test_reliability import TRAIN, checkpoint_files, kill_after, run_cli
+
+from oymb import result_files
+from oymb.config import TrainConfig
+from oymb.report import load_results
+from oymb.result_files import ResultError
+from oymb.run import JobError, train
+
+CHECKPOINT = ".robo-medium.checkpoint"
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory) -> bytes:
+    out = tmp_path_factory.mktemp("whole")
+    assert run_cli(out).returncode == 0
+    return (out / "robo-medium.csv").read_bytes()
+
+
+@pytest.fixture(scope="module")
+def killed(tmp_path_factory) -> Path:
+    """A real run's folder, SIGKILLed with a chain of at least four checkpoint files."""
+    out = tmp_path_factory.mktemp("killed")
+    assert kill_after(out, 4, signal.SIGKILL) == -signal.SIGKILL
+    return out
+
+
+def manifest(out: Path) -> dict:
+    return json.loads((out / CHECKPOINT / "manifest.json").read_text())
+
+
+def damaged(killed: Path, tmp_path: Path, damage) -> Path:
+    out = tmp_path / "out"
+    shutil.copytree(killed, out)
+    damage(out, manifest(out)["files"])
+    return out
+
+
+def truncate(out, files):
+    path = out / CHECKPOINT / files[-1]["name"]
+    path.write_bytes(path.read_bytes()[: files[-1]["size"] // 2])
+
+
+def flip_a_byte(out, files):
+    path = out / CHECKPOINT / files[-1]["name"]
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+
+
+def remove_a_middle_file(out, files):
+    (out / CHECKPOINT / files[len(files) // 2]["name"]).unlink()
+
+
+def name_a_file_that_is_not_there(out, files):
+    listed = manifest(out)
+    listed["files"].append({**files[-1], "name": "state-99999-0.npz"})
+    (out / CHECKPOINT / "manifest.json").write_text(json.dumps(listed))
+
+
+@pytest.mark.parametrize("damage", [truncate, flip_a_byte, remove_a_middle_file, name_a_file_that_is_not_there])
+def test_a_damaged_chain_resumes_from_the_last_good_checkpoint_to_the_same_result(
+        killed, tmp_path, uninterrupted, damage):
+    out = damaged(killed, tmp_path, damage)
+    result = run_cli(out)
+    assert result.returncode == 0, result.stderr
+    assert "Traceback" not in result.stderr
+    said = [line for line in result.stderr.splitlines() if "resuming from the checkpoint before it" in line]
+    assert len(said) == 1 and CHECKPOINT in said[0] and "episodes done" in said[0]
+    assert (out / "robo-medium.csv").read_bytes() == uninterrupted
+
+
+def damage_the_first_file(out, files):
+    path = out / CHECKPOINT / files[0]["name"]
+    path.write_bytes(path.read_bytes()[:100])
+
+
+def test_a_chain_with_no_verified_checkpoint_stops_with_one_line_then_starts_over_when_asked(
+        killed, tmp_path, uninterrupted):
+    out = damaged(killed, tmp_path, damage_the_first_file)
+    result = run_cli(out)
+    assert result.returncode == 2 and result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+    assert "no checkpoint" in result.stderr and "verifies" in result.stderr and "--replace-stale" in result.stderr
+    assert not (out / "robo-medium.csv").exists()
+    again = run_cli(out, "--replace-stale")
+    assert again.returncode == 0 and (out / "robo-medium.csv").read_bytes() == uninterrupted
+
+
+class Planted:
+    """A pickle whose loading creates a marker file."""
+
+    def __init__(self, marker: Path):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (Path.touch, (self.marker,))
+
+
+@pytest.mark.parametrize("fix_the_manifest", [False, True], ids=["as-is", "manifest-updated"])
+def test_a_planted_pickle_is_refused_and_never_loaded(killed, tmp_path, fix_the_manifest):
+    marker = tmp_path / "marker"
+    out = tmp_path / "out"
+    shutil.copytree(killed, out)
+    listed = manifest(out)
+    planted = pickle.dumps({"trainer": Planted(marker)})
+    (out / CHECKPOINT / listed["files"][0]["name"]).write_bytes(planted)
+    if fix_the_manifest:  # as a deliberate attacker would
+        listed["files"][0].update(size=len(planted), sha256=hashlib.sha256(planted).hexdigest())
+        (out / CHECKPOINT / "manifest.json").write_text(json.dumps(listed))
+    result = run_cli(out)
+    assert result.returncode == 2 and result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+    assert not marker.exists()
+    assert run_cli(out, "--replace-stale").returncode == 0
+    assert not marker.exists()
+
+
+def test_a_second_trainer_on_the_same_out_exits_2_and_the_first_finishes(tmp_path, uninterrupted):
+    first = subprocess.Popen([*TRAIN, "--out", str(tmp_path)], stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while checkpoint_files(tmp_path) < 1:  # it holds the lock by now
+        assert first.poll() is None and time.monotonic() < deadline
+        time.sleep(0.02)
+    started = time.monotonic()
+    second = run_cli(tmp_path)
+    assert time.monotonic() - started < 20
+    assert second.returncode == 2 and second.stderr.count("\n") == 1
+    assert str(tmp_path) in second.stderr and f"process {first.pid}" in second.stderr
+    assert first.wait(timeout=300) == 0
+    assert (tmp_path / "robo-medium.csv").read_bytes() == uninterrupted
+
+
+def test_a_killed_trainers_lock_does_not_block_the_next(tmp_path, uninterrupted):
+    assert kill_after(tmp_path, 1, signal.SIGKILL) == -signal.SIGKILL
+    result = run_cli(tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "robo-medium.csv").read_bytes() == uninterrupted
+
+
+def failing_fsync(monkeypatch, allowed: int):
+    """Let ``allowed`` file writes through, then fail every one with ENOSPC."""
+    calls = {"n": 0}
+    real = result_files.os.fsync
+
+    def fsync(fd):
+        calls["n"] += 1
+        if calls["n"] > allowed:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(fd)
+
+    monkeypatch.setattr(result_files.os, "fsync", fsync)
+
+
+CONFIG = TrainConfig("robo-easy", runs=1, episodes=6)
+
+
+@pytest.fixture(scope="module")
+def expected(tmp_path_factory) -> bytes:
+    out = tmp_path_factory.mktemp("expected")
+    train(CONFIG, out, progress=False)
+    return (out / "robo-easy.csv").read_bytes()
+
+
+def finished_neighbour(out: Path) -> dict:
+    """Another task's finished result in the same folder, which nothing may touch."""
+    train(TrainConfig("robo-medium", runs=1, episodes=2), out, progress=False)
+    return {p.name: p.read_bytes() for p in out.glob("robo-medium.*")}
+
+
+def test_a_failed_checkpoint_write_keeps_the_previous_checkpoint_and_results(tmp_path, monkeypatch, expected):
+    neighbour = finished_neighbour(tmp_path)
+    failing_fsync(monkeypatch, allowed=2)  # the first checkpoint (state file, manifest) is written
+    with pytest.raises(JobError) as error:
+        train(CONFIG, tmp_path, progress=False, checkpoint_every=0)
+    message = str(error.value)
+    assert "\n" not in message and "No space left on device" in message
+    assert ".robo-easy.checkpoint" in message
+    monkeypatch.undo()
+    assert len(manifest_of(tmp_path)["files"]) == 1  # the previous checkpoint, intact
+    assert {p.name: p.read_bytes() for p in tmp_path.glob("robo-medium.*")} == neighbour
+    train(CONFIG, tmp_path, progress=False)
+    assert (tmp_path / "robo-easy.csv").read_bytes() == expected
+
+
+def manifest_of(out: Path) -> dict:
+    return json.loads((out / ".robo-easy.checkpoint" / "manifest.json").read_text())
+
+
+def test_a_failed_result_write_loses_nothing_and_names_the_path(tmp_path, monkeypatch, expected):
+    neighbour = finished_neighbour(tmp_path)
+    real = result_files.atomic_write_bytes
+
+    def failing_json(path, data):
+        if Path(path).name == "robo-easy.json":
+            raise ResultError(f"could not write {path}: No space left on device")
+        return real(path, data)
+
+    monkeypatch.setattr(result_files, "atomic_write_bytes", failing_json)
+    with pytest.raises(JobError, match=r"could not write .*robo-easy\.json: No space left on device"):
+        train(CONFIG, tmp_path, progress=False, checkpoint_every=0)
+    monkeypatch.undo()
+    assert not (tmp_path / "robo-easy.csv").exists()  # never a CSV without its JSON
+    assert (tmp_path / ".robo-easy.checkpoint" / "manifest.json").exists()  # kept for a resume
+    assert {p.name: p.read_bytes() for p in tmp_path.glob("robo-medium.*")} == neighbour
+    train(CONFIG, tmp_path, progress=False)
+    assert (tmp_path / "robo-easy.csv").read_bytes() == expected
+
+
+def test_the_report_refuses_an_edited_results_csv(tmp_path):
+    train(CONFIG, tmp_path, progress=False)
+    assert len(load_results(tmp_path, tasks=("robo-easy",))) == 2 * 6
+    csv = tmp_path / "robo-easy.csv"
+    frame = pd.read_csv(csv)
+    lines = csv.read_text().splitlines()
+    lines[1] = lines[1].replace(f",{frame.steps[0]},", f",{frame.steps[0] + 1},", 1)
+    csv.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ResultError) as error:
+        load_results(tmp_path, tasks=("robo-easy",))
+    assert "\n" not in str(error.value) and "robo-easy.csv does not match" in str(error.value)
