@@ -72,7 +72,10 @@ def name_a_file_that_is_not_there(out, files):
     (out / CHECKPOINT / "manifest.json").write_text(json.dumps(listed))
 
 
-@pytest.mark.parametrize("damage", [truncate, flip_a_byte, remove_a_middle_file, name_a_file_that_is_not_there])
+DAMAGES = [truncate, flip_a_byte, remove_a_middle_file, name_a_file_that_is_not_there]
+
+
+@pytest.mark.parametrize("damage", DAMAGES)
 def test_a_damaged_chain_resumes_from_the_last_good_checkpoint_to_the_same_result(
         killed, tmp_path, uninterrupted, damage):
     out = damaged(killed, tmp_path, damage)
@@ -94,7 +97,8 @@ def test_a_chain_with_no_verified_checkpoint_stops_with_one_line_then_starts_ove
     out = damaged(killed, tmp_path, damage_the_first_file)
     result = run_cli(out)
     assert result.returncode == 2 and result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
-    assert "no checkpoint" in result.stderr and "verifies" in result.stderr and "--replace-stale" in result.stderr
+    assert "no checkpoint" in result.stderr and "verifies" in result.stderr
+    assert "--replace-stale" in result.stderr
     assert not (out / "robo-medium.csv").exists()
     again = run_cli(out, "--replace-stale")
     assert again.returncode == 0 and (out / "robo-medium.csv").read_bytes() == uninterrupted
