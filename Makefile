@@ -14,7 +14,7 @@ PAPERMILL = $(PY) -m papermill --no-progress-bar --log-output -k python3
 SMOKE_TASK_ARGS := -p runs 2 -p episodes 3
 SMOKE_FIGURE1_ARGS := -p episodes 6 -p draws 20 -y "schedule_starts: [0, 2, 4]"
 
-.PHONY: setup test lint pytest smoke reproduce bench clean-smoke
+.PHONY: setup test lint pytest smoke reproduce study bench clean-smoke
 .DELETE_ON_ERROR:
 
 $(STAMP): pyproject.toml
@@ -68,7 +68,17 @@ $(eval $(call pipeline,data,$(DATA_TASK_ARGS),$(DATA_TASK_ARGS)))
 $(eval $(call pipeline,build/smoke,$(SMOKE_TASK_ARGS),$(SMOKE_FIGURE1_ARGS)))
 
 reproduce: data/all
-smoke: build/smoke/all
+smoke: build/smoke/all build/smoke/study/.done
+
+# studies beyond the paper (README, "Running a study on a cluster"): every cell of a study
+# file, run on Ray; a second run reuses every finished job
+STUDY_ARGS ?=
+build/smoke/study/.done: studies/smoke.toml $(TRAINING_SOURCES) oymb/study.py | $(STAMP)
+	$(PY) -m oymb study $< --out build/smoke/study --chunk-runs 2
+	touch $@
+
+study: studies/beyond.toml | $(STAMP)
+	$(PY) -m oymb study $< --out data/study $(STUDY_ARGS)
 
 .PHONY: data/all build/smoke/all
 

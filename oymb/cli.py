@@ -85,12 +85,23 @@ def build_parser() -> Parser:
     p.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     p.add_argument("--replace-stale", action="store_true",
                    help="replace results or a checkpoint in --out from another config or code")
+    s = commands.add_parser(
+        "study", help="run a study file's cells of tasks x settings x seeds on Ray",
+        description="Run every cell of a study file (TOML) as lockstep jobs on Ray: on this machine "
+        "by default, on a cluster with --address. Re-running the same command skips finished jobs.",
+    )
+    s.add_argument("file", type=Path, help="the study file, e.g. studies/smoke.toml")
+    s.add_argument("--out", type=Path, default=Path("study"), help="output folder (default study/)")
+    s.add_argument("--address", help="a Ray cluster to join (default: RAY_ADDRESS, else start Ray here)")
+    s.add_argument("--chunk-runs", type=positive_int, default=10, help="runs per job (default 10)")
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command == "study":
+        return study(parser, args)
     config = TrainConfig(
         task=args.task, runs=args.runs, episodes=args.episodes, seed=args.seed, lam=args.lam,
         delta=args.delta, lam_limit=args.lam_limit, variants=tuple(args.variants),
@@ -111,4 +122,17 @@ def main(argv: list[str] | None = None) -> int:
     except Interrupted as e:
         print(f"oymb: {e}; run the same command again to resume", file=sys.stderr)
         return 128 + e.signum
+    return 0
+
+
+def study(parser: Parser, args: argparse.Namespace) -> int:
+    from oymb.lock import LockedError
+    from oymb.result_files import ResultError
+    from oymb.study import StudyError, load_study, run_study
+
+    try:
+        load_study(args.file)  # a bad file is refused before anything starts
+        run_study(args.file, args.out, address=args.address, chunk_runs=args.chunk_runs)
+    except (StudyError, LockedError, ResultError) as e:
+        parser.error(str(e))
     return 0

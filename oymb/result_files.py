@@ -68,12 +68,13 @@ def write_json(path: Path, payload: dict) -> None:
     atomic_write_text(path, json.dumps(payload, indent=2, sort_keys=True, default=str) + "\n")
 
 
-def write_result(csv: Path, meta: Path, frame: pd.DataFrame, payload: dict) -> None:
-    """The CSV, then its JSON (``payload`` plus the CSV's SHA-256). If the JSON cannot be
-    written the new CSV is removed again, so no CSV is ever left without its JSON."""
-    digest = write_csv(csv, frame)
+def write_result(csv: Path, meta: Path, frame: pd.DataFrame | bytes, payload: dict) -> None:
+    """The CSV (a frame, or CSV bytes), then its JSON (``payload`` plus the CSV's SHA-256). If
+    the JSON cannot be written the new CSV is removed again, so no CSV is left without it."""
+    data = frame if isinstance(frame, bytes) else csv_bytes(frame)
+    atomic_write_bytes(csv, data)
     try:
-        write_json(meta, {**payload, "csv_sha256": digest})
+        write_json(meta, {**payload, "csv_sha256": sha256_bytes(data)})
     except ResultError:
         csv.unlink(missing_ok=True)
         raise

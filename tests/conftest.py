@@ -1,8 +1,13 @@
+import os
+
 import numpy as np
 import pytest
 
 from oymb.buffer import HerReplayMemory
+from oymb.study import LOCAL_ONLY
 from oymb.tasks import make_goal_env
+
+os.environ.update(LOCAL_ONLY)  # every Ray instance a test starts listens on 127.0.0.1 only
 
 
 @pytest.fixture(scope="session")
