@@ -71,7 +71,9 @@ def load_study(path: Path | str) -> list[Cell]:
         raise StudyError(f"{path} is not valid TOML: {e}") from None
     unknown = set(data) - {"cells"}
     if unknown:
-        raise StudyError(f"{path}: unknown top-level key {sorted(unknown)[0]!r}; expected [cells.NAME] tables")
+        raise StudyError(
+            f"{path}: unknown top-level key {sorted(unknown)[0]!r}; expected [cells.NAME] tables"
+        )
     cells = data.get("cells")
     if not isinstance(cells, dict) or not cells:
         raise StudyError(f"{path}: no cells; add at least one [cells.NAME] table")
@@ -156,7 +158,8 @@ def write_cell(out: Path, cell: Cell, jobs: list[Job]) -> None:
         csv, meta = job_paths(out, job)
         frames.append(read_verified_csv(csv, meta))
         saved = json.loads(meta.read_text())
-        made.append({"job": job.name, **{k: saved[k] for k in ("host", "node", "wall_time_s", "agent_steps")}})
+        made.append({"job": job.name,
+                     **{k: saved[k] for k in ("host", "node", "wall_time_s", "agent_steps")}})
     frame = pd.concat(frames).sort_values(["variant", "run", "episode"], kind="stable")
     write_result(out / cell.name / f"{cell.name}.csv", out / cell.name / f"{cell.name}.json",
                  frame.reset_index(drop=True), {
@@ -214,7 +217,8 @@ def run_study(path: Path | str, out: Path | str, address: str | None = None, chu
                     write_result(csv, meta, data, {**job_identity(job), **result})
                     steps += result["agent_steps"]
                     bar.update(1)
-                    bar.set_postfix(agent_steps_per_s=round(steps / (time.monotonic() - started)), refresh=False)
+                    rate = round(steps / (time.monotonic() - started))
+                    bar.set_postfix(agent_steps_per_s=rate, refresh=False)
         for cell in cells:
             if not (out / cell.name / f"{cell.name}.json").exists():
                 write_cell(out, cell, plan[cell.name])
