@@ -28,10 +28,14 @@ GIB = 2**30
 class Ours:
     """Our lockstep trainer on paper-scale LunarLander agents, timed in blocks of steps."""
 
-    def __init__(self, runs: int, warmup: int):
-        self.trainer = LockstepTrainer(TrainConfig("lunarlander", runs=runs))
+    def __init__(self, runs: int, warmup: int, variants: tuple[str, ...] = ("her", "oymb")):
+        self.trainer = LockstepTrainer(TrainConfig("lunarlander", runs=runs, variants=variants))
         for _ in range(warmup):
             self.trainer.step()
+
+    @classmethod
+    def single(cls, warmup: int) -> Ours:
+        return cls(1, warmup, variants=("oymb",))
 
     def rate(self, steps: int) -> float:
         """Agent-steps per second over the next ``steps`` lockstep steps."""
@@ -88,6 +92,9 @@ def main() -> None:
                         help="timed blocks of each, alternated (this machine's speed drifts)")
     parser.add_argument("--threads", type=int, default=DEFAULT_THREADS,
                         help=f"torch threads for both (default {DEFAULT_THREADS}, the trainer's)")
+    parser.add_argument("--scaling", type=int, nargs="*", default=[1, 10, 30, 60, 120],
+                        help="agent counts whose lockstep speed to print (none: skip)")
+    parser.add_argument("--scaling-steps", type=int, default=200, help="lockstep steps timed per count")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     np.random.seed(0)
@@ -101,6 +108,11 @@ def main() -> None:
     print(f"per-block ratios (each block of ours next to one of SB3's): {blocks}")
     print(f"ratio: {np.median(ratios):.1f}")
     print(memory_statement(ours.trainer))
+    print("scaling (agent-steps/s of one lockstep job, to size a study's --chunk-runs; "
+          "agents = 2 x runs):")
+    for agents in args.scaling:
+        trainer = Ours.single(warmup=50) if agents == 1 else Ours(agents // 2, warmup=50)
+        print(f"  {agents:4d} agents: {trainer.rate(args.scaling_steps):,.0f} agent-steps/s")
 
 
 if __name__ == "__main__":

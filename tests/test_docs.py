@@ -5,13 +5,15 @@ import subprocess
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+OUTSIDE, OLD_CITATION = "../" + "shared", "SPEC" + " section"  # spelled so this file does not match
 REFERENCE = re.compile(r'docs/design\.md, "([^"]+)"(?: and "([^"]+)")?')
 
 
 def tracked_text_files() -> list[Path]:
     names = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True,
                            check=True).stdout.split()
-    files = [ROOT / n for n in names if not n.startswith("data/") and not n.endswith(".png")]
+    files = [ROOT / n for n in names
+             if not n.startswith("data/") and not n.endswith(".png") and n != "tests/test_docs.py"]
     return [f for f in files if f.is_file()]
 
 
@@ -23,7 +25,7 @@ def design_sections() -> set[str]:
 def test_no_file_points_outside_the_repository():
     for path in tracked_text_files():
         text = path.read_text(errors="replace")
-        assert "../shared" not in text and "SPEC section" not in text, path
+        assert OUTSIDE not in text and OLD_CITATION not in text, path
 
 
 def test_every_design_notes_reference_lands_on_a_section():
