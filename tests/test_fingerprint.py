@@ -1,0 +1,99 @@
+"""Results are keyed by the code that trains them: editing analysis code keeps every result
+and checkpoint usable and rebuilds only figures and tables (docs/design.md, "Checkpoints and
+results")."""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+FAST = ["--task", "robo-easy", "--runs", "1", "--episodes", "3"]
+HALF_DONE = ["--task", "robo-medium", "--runs", "2", "--episodes", "50", "--checkpoint-every", "0.2"]
+
+
+def package_copy(tmp_path: Path) -> Path:
+    root = tmp_path / "copy"
+    shutil.copytree(ROOT / "oymb", root / "oymb", ignore=shutil.ignore_patterns("__pycache__"))
+    return root
+
+
+def oymb(package_root: Path, *args: str, wait=True, cwd: Path):
+    env = {**os.environ, "PYTHONPATH": str(package_root)}
+    command = [sys.executable, "-m", "oymb", *args]
+    if not wait:
+        return subprocess.Popen(command, env=env, cwd=cwd, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+    return subprocess.run(command, env=env, cwd=cwd, capture_output=True, text=True, timeout=300)
+
+
+def fingerprint(package_root: Path) -> str:
+    env = {**os.environ, "PYTHONPATH": str(package_root)}
+    script = "from oymb.provenance import code_fingerprint as f; print(f())"
+    return subprocess.run([sys.executable, "-c", script], env=env, cwd=package_root,
+                          capture_output=True, text=True, check=True).stdout
+
+
+def edit(path: Path, old: str, new: str) -> None:
+    text = path.read_text()
+    assert old in text
+    path.write_text(text.replace(old, new))
+
+
+def test_analysis_edits_keep_results_and_checkpoints_and_training_edits_do_not(tmp_path):
+    copy, out = package_copy(tmp_path), tmp_path / "out"
+    assert oymb(copy, "train", *FAST, "--out", str(out), cwd=tmp_path).returncode == 0
+    half = oymb(copy, "train", *HALF_DONE, "--out", str(out), wait=False, cwd=tmp_path)
+    manifest = out / ".robo-medium.checkpoint" / "manifest.json"
+    deadline = time.monotonic() + 120
+    while not manifest.exists():
+        assert half.poll() is None and time.monotonic() < deadline
+        time.sleep(0.02)
+    half.send_signal(signal.SIGKILL)
+    half.wait()
+    before = fingerprint(copy)
+    edit(copy / "oymb" / "plots.py", 'ylabel="cumulative real-goal successes"', 'ylabel="successes so far"')
+    edit(copy / "oymb" / "cli.py", '"train HER and HER+OYMB on one task"', '"train both variants"')
+    edit(copy / "oymb" / "report.py", '"""A GitHub-flavoured Markdown table."""', '"""A Markdown table."""')
+    assert fingerprint(copy) == before
+    reused = oymb(copy, "train", *FAST, "--out", str(out), cwd=tmp_path)
+    assert reused.returncode == 0 and "reused the results" in reused.stderr
+    resumed = oymb(copy, "train", *HALF_DONE, "--out", str(out), cwd=tmp_path)
+    assert resumed.returncode == 0 and "resuming from" in resumed.stderr, resumed.stderr
+    edit(copy / "oymb" / "trainer.py", '"""The training loop:', '"""The training loop (edited):')
+    assert fingerprint(copy) != before
+    refused = oymb(copy, "train", *FAST, "--out", str(out), cwd=tmp_path)
+    assert refused.returncode == 2 and "different config or code version" in refused.stderr
+
+
+def test_a_module_the_trainer_starts_importing_joins_the_fingerprint(tmp_path):
+    copy = package_copy(tmp_path)
+    before = fingerprint(copy)
+    edit(copy / "oymb" / "plots.py", "VARIANT_LABELS", "VARIANT_NAMES")  # not training code yet
+    assert fingerprint(copy) == before
+    edit(copy / "oymb" / "trainer.py", "from oymb.buffer import",
+         "import oymb.plots  # noqa\nfrom oymb.buffer import")
+    assert fingerprint(copy) != before
+
+
+def test_touching_plots_rebuilds_only_the_figure_and_report_notebooks(tmp_path):
+    tree = tmp_path / "tree"
+    for name in ("Makefile", "pyproject.toml", "oymb", "notebooks", "studies", "data/notebooks"):
+        source, target = ROOT / name, tree / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        (shutil.copytree if source.is_dir() else shutil.copy)(source, target)
+    old, new = time.time() - 3600, time.time()
+    for path in tree.rglob("*"):  # everything built after its sources, as in a finished reproduction
+        stamp = new if path.is_relative_to(tree / "data") else old
+        os.utime(path, (stamp, stamp))
+    result = subprocess.run(["make", "-n", "-W", "oymb/plots.py", "reproduce", f"VENV={ROOT / '.venv'}"],
+                            cwd=tree, capture_output=True, text=True, check=True)
+    built = sorted(line.split()[line.split().index("-k") + 3] for line in result.stdout.splitlines()
+                   if "papermill" in line)
+    assert built == [f"data/notebooks/{n}.ipynb" for n in ("figure1", "report", "robo")]
+    nothing = subprocess.run(["make", "-n", "reproduce", f"VENV={ROOT / '.venv'}"], cwd=tree,
+                             capture_output=True, text=True, check=True)
+    assert "papermill" not in nothing.stdout
