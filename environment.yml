@@ -18,6 +18,7 @@ dependencies:
       - "ipykernel==7.4.0"
       - "jupyter==1.1.1"
       - "tqdm==4.70.1"
+      - "ray==2.60.1"
       - "pytest==9.2.0"
       - "hypothesis==6.173.2"
       - "ruff==0.17.7"
