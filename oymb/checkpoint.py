@@ -103,6 +103,7 @@ class Checkpoints:
         self.elapsed = 0.0
 
     def _read_manifest(self) -> dict:
+        """The manifest; ``ValueError`` saying why when it is unreadable or malformed."""
         try:
             manifest = json.loads(self.manifest.read_text())
             entries = manifest["files"]
@@ -110,10 +111,7 @@ class Checkpoints:
                 raise ValueError("a file entry lacks its name, size or sha256")
             return manifest
         except (OSError, ValueError, KeyError, TypeError) as e:
-            raise CheckpointError(
-                f"checkpoint manifest {self.manifest} is unreadable ({e}); no checkpoint can be "
-                "verified: pass --replace-stale to start afresh"
-            ) from None
+            raise ValueError(f"checkpoint manifest {self.manifest} is unreadable ({e})") from None
 
     def _verified(self, entries: list[dict]) -> tuple[list[dict], str | None]:
         """The longest verifying prefix of ``entries`` (their decoded states), and what was
@@ -146,8 +144,8 @@ class Checkpoints:
             return False
         try:
             manifest = self._read_manifest()
-        except CheckpointError as e:
-            return self._unusable(str(e).split(";")[0], replace_stale, say)
+        except ValueError as e:
+            return self._unusable(str(e), replace_stale, say)
         if manifest.get("format") != FORMAT or manifest.get("identity") != self.identity:
             if replace_stale:
                 say(f"checkpoint {self.dir} is of another config or code version: "
