@@ -72,12 +72,12 @@ smoke: build/smoke/all build/smoke/study/.done
 
 # studies beyond the paper (README, "Running a study on a cluster"): every cell of a study
 # file, run on Ray; a second run reuses every finished job
-STUDY_ARGS ?=
+STUDY_ARGS ?= --chunk-runs 20
 build/smoke/study/.done: studies/smoke.toml $(TRAINING_SOURCES) oymb/study.py | $(STAMP)
 	$(PY) -m oymb study $< --out build/smoke/study --chunk-runs 2
 	touch $@
 
-study: studies/beyond.toml | $(STAMP)
+study: studies/beyond.toml $(TRAINING_SOURCES) oymb/study.py | $(STAMP)
 	$(PY) -m oymb study $< --out data/study $(STUDY_ARGS)
 
 .PHONY: data/all build/smoke/all

@@ -19,8 +19,12 @@ from oymb.buffer import Transitions
 RELU_BACKWARD = torch.ops.aten.threshold_backward
 """ReLU's gradient: zero where the ReLU's output is <= 0 (much faster than a boolean mask)."""
 
-ONLINE, TARGET = 0, 1
-"""Rows of each parameter block: the online network and its target network."""
+TARGET, ONLINE = 0, 1
+"""Rows of each parameter block: the target network, then the online network (so the online
+rows and the padding after them are one stretch of memory for Adam)."""
+
+ALIGN = 16
+"""Each tensor Adam sees is padded to a multiple of this many elements (see ``FusedAdam``)."""
 
 
 @contextmanager
@@ -51,6 +55,11 @@ def init_layers(sizes: list[int], seed: int) -> list[torch.Tensor]:
     return params
 
 
+def padded(size: int) -> int:
+    """``size`` rounded up to a multiple of ``ALIGN``."""
+    return -(-size // ALIGN) * ALIGN
+
+
 def _views(flat: torch.Tensor, shapes: list[tuple[int, ...]]) -> list[torch.Tensor]:
     """Views of ``flat`` with ``shapes``, laid end to end."""
     views, start = [], 0
@@ -61,28 +70,46 @@ def _views(flat: torch.Tensor, shapes: list[tuple[int, ...]]) -> list[torch.Tens
     return views
 
 
+def _padded_views(flat: torch.Tensor, sizes: list[int]) -> list[torch.Tensor]:
+    """1-D views of ``flat`` of ``padded(size)`` elements each, laid end to end."""
+    return _views(flat, [(padded(size),) for size in sizes])
+
+
 class FusedAdam:
     """Adam (torch's fused CPU kernel) over fixed parameters and their fixed gradient tensors.
 
     The same arithmetic as ``torch.optim.Adam(params, lr, fused=True)``, bit for bit, without
     its per-step Python bookkeeping, which costs as much as the arithmetic here. The moment
     estimates are flat tensors, one view per parameter; one step count serves them all.
+
+    ``params`` and ``grads`` are 1-D, each ``padded(prod(shape))`` long for its entry of
+    ``shapes`` (agents first): the kernel does a tensor's last (length mod SIMD width)
+    elements in scalar code that rounds differently, so without padding which agents land
+    there, and so their numbers, would depend on how many agents share the stack. Padding
+    elements have zero gradients and so never move.
     """
 
-    def __init__(self, params: list[torch.Tensor], grads: list[torch.Tensor], lr: float,
-                 betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8):
+    def __init__(self, params: list[torch.Tensor], grads: list[torch.Tensor],
+                 shapes: list[tuple[int, ...]], lr: float, betas: tuple[float, float] = (0.9, 0.999),
+                 eps: float = 1e-8):
+        sizes = [math.prod(shape) for shape in shapes]
+        for param, grad, size in zip(params, grads, sizes, strict=True):
+            if param.shape != (padded(size),) or grad.shape != param.shape:
+                raise ValueError(f"params and grads must be 1-D of {padded(size)} elements, got "
+                                 f"{tuple(param.shape)} and {tuple(grad.shape)}")
         self.params, self.grads = params, grads
         self.lr, self.betas, self.eps = lr, betas, eps
-        shapes = [p.shape for p in params]
-        self.moments = torch.zeros(2, sum(p.numel() for p in params))
-        self.exp_avgs = _views(self.moments[0], shapes)
-        self.exp_avg_sqs = _views(self.moments[1], shapes)
+        self.moments = torch.zeros(2, sum(padded(size) for size in sizes))
+        self._exp_avgs = _padded_views(self.moments[0], sizes)
+        self._exp_avg_sqs = _padded_views(self.moments[1], sizes)
+        self.exp_avgs = [m[:size].view(shape) for m, size, shape in zip(self._exp_avgs, sizes, shapes)]
+        self.exp_avg_sqs = [m[:size].view(shape) for m, size, shape in zip(self._exp_avg_sqs, sizes, shapes)]
         self.steps = torch.zeros((), dtype=torch.float32)
 
     def step(self) -> None:
         self.steps.add_(1)
         torch._fused_adam_(
-            self.params, self.grads, self.exp_avgs, self.exp_avg_sqs, [], [self.steps] * len(self.params),
+            self.params, self.grads, self._exp_avgs, self._exp_avg_sqs, [], [self.steps] * len(self.params),
             amsgrad=False, lr=self.lr, beta1=self.betas[0], beta2=self.betas[1], weight_decay=0.0,
             eps=self.eps, maximize=False,
         )
@@ -104,10 +131,10 @@ class FusedAdam:
 class DQNStack:
     """``n`` DQNs with dense ReLU layers, their target networks and one Adam over all of them.
 
-    Each parameter is a block of shape (2, agents, ...): row ``ONLINE`` holds the online
-    networks, row ``TARGET`` their target networks, so one batched product per layer runs
-    both the online forward pass and the target's. Inputs are scaled to [-1, 1] by
-    ``low``/``high`` (the observation and goal bounds).
+    Each parameter is a block of shape (2, agents, ...): row ``TARGET`` holds the target
+    networks, row ``ONLINE`` the online networks, so one batched product per layer runs both
+    forward passes; each block is followed by the padding ``FusedAdam`` needs. Inputs are
+    scaled to [-1, 1] by ``low``/``high`` (the observation and goal bounds).
     """
 
     def __init__(
@@ -123,13 +150,21 @@ class DQNStack:
     ):
         sizes = [in_dim, *hidden, n_actions]
         stacked = [torch.stack(p) for p in zip(*(init_layers(sizes, s) for s in seeds))]
-        self.weights = torch.cat([torch.stack([p, p]).reshape(-1) for p in stacked])
-        self.blocks = _views(self.weights, [(2, *p.shape) for p in stacked])
+        shapes = [tuple(p.shape) for p in stacked]
+        # per parameter: target rows, online rows, then padding up to a multiple of ALIGN
+        self.weights = torch.cat([
+            torch.cat([p.reshape(-1), p.reshape(-1), p.new_zeros(padded(p.numel()) - p.numel())])
+            for p in stacked
+        ])
+        spans = _views(self.weights, [(p.numel() + padded(p.numel()),) for p in stacked])
+        self.blocks = [span[: 2 * p.numel()].view(2, *p.shape) for span, p in zip(spans, stacked)]
         self.params = [block[ONLINE] for block in self.blocks]
         self.target = [block[TARGET] for block in self.blocks]
-        self.grad_flat = torch.zeros(sum(p.numel() for p in stacked))
-        self.grads = _views(self.grad_flat, [p.shape for p in stacked])
-        self.optimizer = FusedAdam(self.params, self.grads, lr=learning_rate)
+        self.grad_flat = torch.zeros(sum(padded(p.numel()) for p in stacked))
+        padded_grads = _padded_views(self.grad_flat, [p.numel() for p in stacked])
+        self.grads = [g[: p.numel()].view(p.shape) for g, p in zip(padded_grads, stacked)]
+        self.optimizer = FusedAdam([span[p.numel():] for span, p in zip(spans, stacked)], padded_grads,
+                                   shapes, lr=learning_rate)
         self._both = [b.view(-1, *b.shape[2:]) for b in self.blocks]  # see update
         self.gamma = np.float32(gamma)
         self.n_actions = n_actions
@@ -208,8 +243,9 @@ class DQNStack:
         error, grad_out = self._td_error(q.numpy(), batch)
         if not every:
             self.grad_flat.zero_()
+        online = slice(ONLINE * k, (ONLINE + 1) * k)
         for layer in reversed(range(len(inputs))):
-            layer_in = inputs[layer][:k]
+            layer_in = inputs[layer][online]
             w, b = 2 * layer, 2 * layer + 1
             # with every agent in the batch, gradients are written straight into place
             w_grad = torch.bmm(layer_in.transpose(1, 2), grad_out, out=self.grads[w] if every else None)
@@ -219,7 +255,7 @@ class DQNStack:
                 self.grads[b].index_copy_(0, index, b_grad)
             if layer > 0:
                 grad_in = self._buffer(f"grad{layer}", layer_in.shape)
-                grad_out = torch.bmm(grad_out, both[w][:k].transpose(1, 2), out=grad_in)
+                grad_out = torch.bmm(grad_out, both[w][online].transpose(1, 2), out=grad_in)
                 grad_out = RELU_BACKWARD.grad_input(grad_out, layer_in, 0, grad_input=grad_in)
         self.optimizer.step()
         return np.einsum("ij,ij->i", error, error) / batch_size
@@ -228,12 +264,13 @@ class DQNStack:
         """TD errors Q(s, a) - (r + gamma (1 - terminated) max_a' Q_target(s', a')), (agents,
         batch), and the mean squared error's gradient with respect to the online Q-values.
 
-        ``q`` holds the online Q-values of ``s`` then the target network's of ``s'``. Written
+        ``q`` holds the target network's Q-values of ``s'`` and the online ones of ``s``, in the
+        blocks' row order (``TARGET``, ``ONLINE``). Written
         in numpy over single action columns: several times faster than torch's or numpy's
         reductions over a last axis this short.
         """
         k, batch_size = batch.action.shape
-        online, target = q[:k], q[k:]
+        online, target = q[ONLINE * k : (ONLINE + 1) * k], q[TARGET * k : (TARGET + 1) * k]
         next_q = target[..., 0].copy()
         for a in range(1, self.n_actions):
             np.maximum(next_q, target[..., a], out=next_q)
@@ -245,8 +282,8 @@ class DQNStack:
         return error, torch.from_numpy(grad_out)
 
     def _stack_inputs(self, batch: Transitions) -> np.ndarray:
-        """(2 x agents, batch, features): [s, g] for the online pass, then [s', g] for the
-        target's."""
+        """(2 x agents, batch, features): [s', g] for the target pass and [s, g] for the online
+        pass, in the blocks' row order."""
         obs, goal, next_obs = (torch.from_numpy(f) for f in (batch.obs, batch.goal, batch.next_obs))
         stacked = self._buffer("inputs", (2, *obs.shape[:-1], obs.shape[-1] + goal.shape[-1]))
         torch.cat([obs, goal], dim=-1, out=stacked[ONLINE])

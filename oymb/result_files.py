@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gzip
 import hashlib
 import json
 import os
@@ -69,9 +70,15 @@ def write_json(path: Path, payload: dict) -> None:
 
 
 def write_result(csv: Path, meta: Path, frame: pd.DataFrame | bytes, payload: dict) -> None:
-    """The CSV (a frame, or CSV bytes), then its JSON (``payload`` plus the CSV's SHA-256). If
-    the JSON cannot be written the new CSV is removed again, so no CSV is left without it."""
+    """The CSV (a frame, or CSV bytes), then its JSON (``payload`` plus the file's SHA-256). If
+    the JSON cannot be written the new CSV is removed again, so no CSV is left without it.
+
+    A ``csv`` ending in ``.gz`` is gzip-compressed, with no timestamp so equal rows give equal
+    bytes; pandas reads it as it is.
+    """
     data = frame if isinstance(frame, bytes) else csv_bytes(frame)
+    if Path(csv).suffix == ".gz":
+        data = gzip.compress(data, compresslevel=9, mtime=0)
     atomic_write_bytes(csv, data)
     try:
         write_json(meta, {**payload, "csv_sha256": sha256_bytes(data)})

@@ -1,21 +1,25 @@
 """Studies: cells of tasks x settings x seeds in a TOML file, run as lockstep jobs on Ray.
 
-A study file names its cells (README.md, "Running a study on a cluster", shows one). Every
-cell is split into jobs of at most ``chunk_runs`` runs (``first_run`` .. ``first_run + runs -
-1``), and each job runs as a Ray task with one CPU and one torch thread. Without an address
-Ray starts on this machine, listening on loopback only; with one (``--address`` or
-``RAY_ADDRESS``) it joins that cluster. Jobs send their rows back to the driver, which
-writes each finished job under ``<out>/<cell>/jobs/`` and, once a cell is complete, its tidy
-CSV and JSON in ``<out>/<cell>/``, all atomically; running the same command again skips what
-is finished. Ray retries a job whose worker or node dies; a job is deterministic, so the retry
-gives the same rows.
+A study file names its cells (README.md, "Running a study on a cluster", shows one). Each
+variant of a cell is an *arm*: the variant with the settings it depends on (a HER arm does not
+depend on lambda's schedule). Cells that share an arm share its runs, so a HER baseline is
+trained once for every cell that compares against it. Every arm's runs are split into jobs of
+at most ``chunk_runs`` runs, each a Ray task with one CPU and one torch thread, in a fresh
+worker process. Without an address Ray starts on this machine, listening on loopback only;
+with one (``--address`` or ``RAY_ADDRESS``) it joins that cluster. Jobs send their rows back to
+the driver, which writes each finished job under ``<out>/jobs/<arm>/`` and each complete cell
+as ``<out>/<cell>/<cell>.csv.gz`` and ``.json``, all atomically; running the same command again
+skips what is finished. Ray retries a job whose worker or node dies; a run's rows do not
+depend on its job, so the retry gives the same rows.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import re
+import resource
 import socket
 import time
 import tomllib
@@ -28,7 +32,8 @@ from tqdm.auto import tqdm
 from oymb.config import TrainConfig
 from oymb.lock import FolderLock
 from oymb.provenance import code_fingerprint, provenance
-from oymb.result_files import csv_bytes, read_verified_csv, write_result
+from oymb.result_files import read_verified_csv, write_json, write_result
+from oymb.tasks import get_task
 
 CELL_KEYS = {"task", "variants", "runs", "episodes", "seed", "lam", "delta", "lam_limit",
              "her_strategy", "her_k", "epsilon_horizon"}
@@ -36,6 +41,10 @@ CELL_KEYS = {"task", "variants", "runs", "episodes", "seed", "lam", "delta", "la
 CELL_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 LOCAL_ONLY = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
 """Environment for an embedded Ray instance: with it Ray binds 127.0.0.1, not the network."""
+
+
+JOB_FACTS = ("host", "node", "wall_time_s", "agent_steps", "peak_rss_mib")
+"""What a cell's JSON records of each job it took rows from."""
 
 
 class StudyError(Exception):
@@ -48,16 +57,41 @@ class Cell:
     config: TrainConfig
     """The cell's whole job, resolved."""
 
+    @property
+    def arms(self) -> list[TrainConfig]:
+        return [arm_config(self.config, variant) for variant in self.config.variants]
+
+
+def arm_config(config: TrainConfig, variant: str) -> TrainConfig:
+    """``variant``'s part of ``config``, from run 0, with the settings it ignores at their defaults
+    (HER samples uniformly, so its runs do not depend on lambda's schedule)."""
+    arm = replace(config, variants=(variant,), first_run=0)
+    if variant == "her":
+        task = get_task(config.task)
+        arm = replace(arm, lam=task.lam, delta=task.delta, lam_limit=task.lam_limit)
+    return arm
+
+
+def arm_name(arm: TrainConfig) -> str:
+    """A folder name for the arm: task, variant and a hash of its settings (runs excluded)."""
+    settings = json.dumps({**arm.to_dict(), "runs": None}, sort_keys=True, default=list)
+    return f"{arm.task}-{arm.variants[0]}-{hashlib.sha256(settings.encode()).hexdigest()[:10]}"
+
 
 @dataclass(frozen=True)
 class Job:
-    cell: str
+    arm: str
     config: TrainConfig
-    """One chunk of the cell's runs."""
+    """One chunk of the arm's runs."""
 
     @property
     def name(self) -> str:
         return f"runs-{self.config.first_run:04d}-{self.config.first_run + self.config.runs - 1:04d}"
+
+    @property
+    def cost(self) -> int:
+        """The most agent-steps the job can take (every episode to its time limit)."""
+        return self.config.runs * self.config.episodes * get_task(self.config.task).episode_length
 
 
 def load_study(path: Path | str) -> list[Cell]:
@@ -102,17 +136,28 @@ def load_study(path: Path | str) -> list[Cell]:
     return found
 
 
-def split(cell: Cell, chunk_runs: int) -> list[Job]:
-    """The cell's runs in jobs of at most ``chunk_runs`` runs, each seeded as in the whole."""
-    config = cell.config
-    return [Job(cell.name, replace(config, first_run=first, runs=min(chunk_runs, config.runs - first)))
-            for first in range(0, config.runs, chunk_runs)]
+def split(arm: TrainConfig, runs: int, chunk_runs: int) -> list[Job]:
+    """Runs 0 .. runs - 1 of ``arm`` in jobs of at most ``chunk_runs`` runs, each seeded as in the
+    whole (so arms needing different numbers of runs share their first jobs)."""
+    return [Job(arm_name(arm), replace(arm, first_run=first, runs=min(chunk_runs, runs - first)))
+            for first in range(0, runs, chunk_runs)]
+
+
+def plan(cells: list[Cell], chunk_runs: int) -> dict[str, list[Job]]:
+    """Each arm's jobs: enough runs for the cell that needs the most of it."""
+    arms: dict[str, tuple[TrainConfig, int]] = {}
+    for cell in cells:
+        for arm in cell.arms:
+            name = arm_name(arm)
+            arms[name] = (arm, max(cell.config.runs, arms.get(name, (arm, 0))[1]))
+    return {name: split(arm, runs, chunk_runs) for name, (arm, runs) in arms.items()}
 
 
 def run_job(config: dict) -> dict:
-    """Train one job (a Ray task's body): its CSV bytes, where it ran and how long it took."""
+    """Train one job (a Ray task's body): its CSV bytes, where it ran, its time and peak memory."""
     import torch
 
+    from oymb.result_files import csv_bytes
     from oymb.trainer import LockstepTrainer
 
     torch.set_num_threads(1)
@@ -127,47 +172,54 @@ def run_job(config: dict) -> dict:
     node = ray.get_runtime_context().get_node_id() if ray.is_initialized() else "local"
     return {"csv": csv_bytes(frame), "host": socket.gethostname(), "node": node,
             "wall_time_s": round(time.monotonic() - started, 2), "agent_steps": int(frame.steps.sum()),
+            "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
             "code_fingerprint": code_fingerprint()}
 
 
-def job_identity(job: Job) -> dict:
-    return json.loads(json.dumps({"config": job.config.to_dict(), "code_fingerprint": code_fingerprint()}))
+def identity(config: TrainConfig) -> dict:
+    """What a saved job or cell must match to be reused: its config and the training code."""
+    return json.loads(json.dumps({"config": config.to_dict(), "code_fingerprint": code_fingerprint()}))
 
 
-def finished_job(out: Path, job: Job) -> bool:
-    """Whether ``job``'s rows are already in ``out`` (same config and training code)."""
-    csv, meta = job_paths(out, job)
+def finished(csv: Path, meta: Path, config: TrainConfig) -> bool:
+    """Whether ``csv`` holds the verified rows of ``config`` (same settings and training code)."""
     if not meta.exists():
         return False
     saved = json.loads(meta.read_text())
-    if {k: saved.get(k) for k in ("config", "code_fingerprint")} != job_identity(job):
-        raise StudyError(f"{meta} holds a job of another config or training code; use another --out")
+    if {k: saved.get(k) for k in ("config", "code_fingerprint")} != identity(config):
+        raise StudyError(f"{meta} holds results of another config or training code; use another --out")
     read_verified_csv(csv, meta)
     return True
 
 
 def job_paths(out: Path, job: Job) -> tuple[Path, Path]:
-    folder = out / job.cell / "jobs"
-    return folder / f"{job.name}.csv", folder / f"{job.name}.json"
+    folder = out / "jobs" / job.arm
+    return folder / f"{job.name}.csv.gz", folder / f"{job.name}.json"
 
 
-def write_cell(out: Path, cell: Cell, jobs: list[Job]) -> None:
-    """The cell's tidy CSV and JSON from its finished jobs."""
+def cell_paths(out: Path, cell: Cell) -> tuple[Path, Path]:
+    return out / cell.name / f"{cell.name}.csv.gz", out / cell.name / f"{cell.name}.json"
+
+
+def write_cell(out: Path, cell: Cell, jobs: dict[str, list[Job]]) -> None:
+    """The cell's tidy CSV and JSON from its arms' finished jobs (only the runs it asks for)."""
     frames, made = [], []
-    for job in jobs:
-        csv, meta = job_paths(out, job)
-        frames.append(read_verified_csv(csv, meta))
-        saved = json.loads(meta.read_text())
-        made.append({"job": job.name,
-                     **{k: saved[k] for k in ("host", "node", "wall_time_s", "agent_steps")}})
+    for arm in cell.arms:
+        for job in jobs[arm_name(arm)]:
+            if job.config.first_run >= cell.config.runs:
+                continue
+            csv, meta = job_paths(out, job)
+            frame = read_verified_csv(csv, meta)
+            frames.append(frame[frame.run < cell.config.runs])
+            saved = json.loads(meta.read_text())
+            made.append({"arm": job.arm, "job": job.name, **{k: saved[k] for k in JOB_FACTS}})
     frame = pd.concat(frames).sort_values(["variant", "run", "episode"], kind="stable")
-    write_result(out / cell.name / f"{cell.name}.csv", out / cell.name / f"{cell.name}.json",
-                 frame.reset_index(drop=True), {
-                     "config": cell.config.to_dict(), "code_fingerprint": code_fingerprint(),
-                     "provenance": provenance(), "jobs": made,
-                     "wall_time_s": round(sum(m["wall_time_s"] for m in made), 1),
-                     "agent_steps": int(frame.steps.sum()),
-                 })
+    csv, meta = cell_paths(out, cell)
+    csv.parent.mkdir(parents=True, exist_ok=True)
+    write_result(csv, meta, frame.reset_index(drop=True), {
+        **identity(cell.config), "provenance": provenance(), "jobs": made,
+        "agent_steps": int(frame.steps.sum()),
+    })
 
 
 def connect(address: str | None) -> None:
@@ -186,7 +238,6 @@ def connect(address: str | None) -> None:
 def run_study(path: Path | str, out: Path | str, address: str | None = None, chunk_runs: int = 10,
               progress: bool | None = None) -> dict[str, pd.DataFrame]:
     """Run every unfinished job of the study in ``path`` into ``out``; the cells' results."""
-    import ray
 
     if not isinstance(chunk_runs, int) or chunk_runs <= 0:
         raise StudyError(f"--chunk-runs must be a positive integer, got {chunk_runs!r}")
@@ -197,30 +248,41 @@ def run_study(path: Path | str, out: Path | str, address: str | None = None, chu
     except OSError as e:
         raise StudyError(f"--out {str(out)!r} is not a writable directory ({e.strerror})") from None
     with FolderLock(out, "study", "running a study"):
-        plan = {cell.name: split(cell, chunk_runs) for cell in cells}
-        todo = [job for jobs in plan.values() for job in jobs if not finished_job(out, job)]
-        total = sum(len(jobs) for jobs in plan.values())
+        open_cells = [cell for cell in cells if not finished(*cell_paths(out, cell), cell.config)]
+        jobs = plan(open_cells, chunk_runs)
+        todo = sorted((job for arm in jobs.values() for job in arm
+                       if not finished(*job_paths(out, job), job.config)), key=lambda j: -j.cost)
         if todo:
-            connect(address)
-            remote = ray.remote(num_cpus=1, max_retries=5)(run_job)
-            pending = {remote.remote(job.config.to_dict()): job for job in todo}
-            steps, started = 0, time.monotonic()
-            with tqdm(total=total, initial=total - len(todo), desc="study", unit="job",
-                      disable=None if progress is None else not progress) as bar:
-                while pending:
-                    ready, _ = ray.wait(list(pending), num_returns=1)
-                    job = pending.pop(ready[0])
-                    result = ray.get(ready[0])
-                    (out / job.cell / "jobs").mkdir(parents=True, exist_ok=True)
-                    csv, meta = job_paths(out, job)
-                    data = result.pop("csv")
-                    write_result(csv, meta, data, {**job_identity(job), **result})
-                    steps += result["agent_steps"]
-                    bar.update(1)
-                    rate = round(steps / (time.monotonic() - started))
-                    bar.set_postfix(agent_steps_per_s=rate, refresh=False)
-        for cell in cells:
-            if not (out / cell.name / f"{cell.name}.json").exists():
-                write_cell(out, cell, plan[cell.name])
-        return {cell.name: read_verified_csv(out / cell.name / f"{cell.name}.csv",
-                                             out / cell.name / f"{cell.name}.json") for cell in cells}
+            run_jobs(out, todo, sum(map(len, jobs.values())), address, progress)
+        for cell in open_cells:
+            write_cell(out, cell, jobs)
+        return {cell.name: read_verified_csv(*cell_paths(out, cell)) for cell in cells}
+
+
+def run_jobs(out: Path, todo: list[Job], total: int, address: str | None, progress: bool | None) -> None:
+    """Run ``todo`` (largest first) as Ray tasks, writing each job as it finishes, and add this
+    session's time to ``<out>/study.json``."""
+    import ray
+
+    connect(address)
+    remote = ray.remote(num_cpus=1, max_retries=5, max_calls=1)(run_job)
+    pending = {remote.remote(job.config.to_dict()): job for job in todo}
+    steps, started = 0, time.monotonic()
+    with tqdm(total=total, initial=total - len(todo), desc="study", unit="job",
+              disable=None if progress is None else not progress) as bar:
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            job = pending.pop(ready[0])
+            result = ray.get(ready[0])
+            csv, meta = job_paths(out, job)
+            csv.parent.mkdir(parents=True, exist_ok=True)
+            write_result(csv, meta, result.pop("csv"), {**identity(job.config), **result})
+            steps += result["agent_steps"]
+            bar.update(1)
+            bar.set_postfix(agent_steps_per_s=round(steps / (time.monotonic() - started)), refresh=False)
+    log = out / "study.json"
+    sessions = json.loads(log.read_text())["sessions"] if log.exists() else []
+    sessions.append({"provenance": provenance(), "jobs": len(todo), "agent_steps": steps,
+                     "cpus": int(ray.cluster_resources().get("CPU", 0)),
+                     "wall_time_s": round(time.monotonic() - started, 1)})
+    write_json(log, {"sessions": sessions})

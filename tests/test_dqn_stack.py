@@ -1,10 +1,13 @@
 """The batched DQN: its hand-written gradient against autograd, and the thread state it leaves."""
 
+import math
+
 import numpy as np
+import pytest
 import torch
 
 from oymb.buffer import Transitions
-from oymb.dqn_stack import DQNStack, FusedAdam
+from oymb.dqn_stack import DQNStack, FusedAdam, padded
 
 
 def random_batch(rng, agents=3, batch=16, obs_dim=5, goal_dim=2, actions=4) -> Transitions:
@@ -78,10 +81,11 @@ def test_update_leaves_subnormal_floats_representable():
 
 def test_fused_adam_matches_torchs_adam_bit_for_bit():
     gen = torch.Generator().manual_seed(0)
-    params = [torch.randn(3, 5, 4, generator=gen), torch.randn(3, 1, 4, generator=gen)]
+    shapes = [(3, 5, 4), (3, 1, 4)]
+    params = [torch.randn(padded(math.prod(s)), generator=gen) for s in shapes]
     grads = [torch.zeros_like(p) for p in params]
     reference = [p.clone().requires_grad_() for p in params]
-    ours, torchs = FusedAdam(params, grads, lr=1e-3), torch.optim.Adam(reference, lr=1e-3)
+    ours, torchs = FusedAdam(params, grads, shapes, lr=1e-3), torch.optim.Adam(reference, lr=1e-3)
     for _ in range(20):
         for grad, ref in zip(grads, reference):
             grad.copy_(torch.randn(grad.shape, generator=gen))
@@ -90,6 +94,29 @@ def test_fused_adam_matches_torchs_adam_bit_for_bit():
         torchs.step()
     for param, ref in zip(params, reference):
         assert torch.equal(param, ref.detach())
+
+
+def test_fused_adam_refuses_unpadded_tensors():
+    with pytest.raises(ValueError, match="must be 1-D of 16 elements, got \\(3, 1, 3\\)"):
+        FusedAdam([torch.zeros(3, 1, 3)], [torch.zeros(3, 1, 3)], [(3, 1, 3)], lr=1e-3)
+
+
+def test_an_agents_update_does_not_depend_on_how_many_agents_share_the_stack():
+    """Every agent count, including those whose tensors end in a partial SIMD vector."""
+    rng = np.random.default_rng(4)
+    batches = [random_batch(rng, agents=7, batch=64, obs_dim=2, goal_dim=2, actions=3) for _ in range(30)]
+
+    def trained(agents):  # Robo's network: 4 inputs, 64 and 32 hidden units, 3 actions
+        dqn = DQNStack(agents, 4, 3, (64, 32), 1e-3, 0.99, -np.full(4, 2.0), np.full(4, 2.0))
+        for batch in batches:
+            dqn.update(Transitions(*(f[agents] for f in batch)), np.arange(len(agents)))
+        return dqn.params
+
+    alone = [trained([a]) for a in range(7)]
+    together = trained(list(range(7)))
+    for a in range(7):
+        for mine, shared in zip(alone[a], together):
+            assert torch.equal(mine[0], shared[a])
 
 
 def test_update_does_not_depend_on_what_earlier_updates_left_in_its_scratch_tensors():

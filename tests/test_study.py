@@ -1,9 +1,11 @@
 """Studies on Ray: a study file, jobs split by runs, skipped when finished, retried when a
 node dies, and refused with one line when the file is bad."""
 
+import gzip
 import os
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -13,10 +15,19 @@ import pytest
 
 from oymb.config import TrainConfig
 from oymb.result_files import csv_bytes
-from oymb.study import LOCAL_ONLY, StudyError, load_study, run_study, split
+from oymb.study import LOCAL_ONLY, StudyError, arm_name, load_study, plan, run_study
 from oymb.trainer import LockstepTrainer
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def gunzipped(path: Path) -> bytes:
+    return gzip.decompress(path.read_bytes())
+
+
+def load_study_text(text: str):
+    with tempfile.TemporaryDirectory() as folder:
+        return load_study(study_file(Path(folder), text))
 
 
 def study_file(tmp_path: Path, text: str) -> Path:
@@ -50,11 +61,28 @@ def test_a_bad_study_file_is_one_line_and_exit_2_before_anything_starts(tmp_path
     assert not out.exists()
 
 
-def test_cells_split_into_chunks_of_runs_seeded_as_the_whole():
+def test_arms_split_into_chunks_of_runs_seeded_as_the_whole():
     cell = load_study(ROOT / "studies" / "smoke.toml")[0]
-    jobs = split(cell, 2)
-    assert [(j.config.first_run, j.config.runs) for j in jobs] == [(0, 2), (2, 1)]
-    assert all(j.config.episodes == cell.config.episodes for j in jobs)
+    jobs = plan([cell], 2)
+    assert sorted(jobs) == sorted(arm_name(arm) for arm in cell.arms)
+    for arm in jobs.values():
+        assert [(j.config.first_run, j.config.runs) for j in arm] == [(0, 2), (2, 1)]
+        assert all(j.config.episodes == cell.config.episodes for j in arm)
+
+
+def test_cells_on_the_same_seeds_share_their_her_runs_and_the_runs_they_have_in_common():
+    text = (
+        '[cells.paper]\ntask = "mountaincar"\nruns = 4\nepisodes = 2\n'
+        '[cells.lam-half]\ntask = "mountaincar"\nruns = 2\nepisodes = 2\nlam = 0.5\nlam_limit = 0.5\n'
+        '[cells.paper-again]\ntask = "mountaincar"\nruns = 2\nepisodes = 2\nvariants = ["oymb"]\n'
+    )
+    cells = {c.name: c for c in load_study_text(text)}
+    jobs = plan(list(cells.values()), 2)
+    her, oymb, half = (arm_name(arm) for arm in cells["paper"].arms + cells["lam-half"].arms[1:])
+    assert sorted(jobs) == sorted([her, oymb, half])
+    assert arm_name(cells["lam-half"].arms[0]) == her  # lambda does not matter to HER
+    assert [j.name for j in jobs[her]] == ["runs-0000-0001", "runs-0002-0003"]
+    assert [j.name for j in jobs[half]] == ["runs-0000-0001"]
 
 
 def one_process(config: TrainConfig) -> pd.DataFrame:
@@ -67,12 +95,13 @@ def test_the_smoke_study_runs_on_embedded_ray_and_a_rerun_skips_finished_jobs(tm
                "--out", str(out), "--chunk-runs", "3"]
     first = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert first.returncode == 0, first.stderr
-    jobs = sorted(out.glob("*/jobs/*.csv"))
+    jobs = sorted(out.glob("jobs/*/*.csv.gz"))
+    assert jobs
     before = {p: p.stat().st_mtime_ns for p in jobs}
     again = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0 and {p: p.stat().st_mtime_ns for p in jobs} == before
     for cell in load_study(ROOT / "studies" / "smoke.toml"):
-        assert (out / cell.name / f"{cell.name}.csv").read_bytes() == csv_bytes(one_process(cell.config))
+        assert gunzipped(out / cell.name / f"{cell.name}.csv.gz") == csv_bytes(one_process(cell.config))
 
 
 def test_a_study_survives_a_node_dying_mid_job_with_the_rows_of_one_process(tmp_path):
@@ -102,7 +131,7 @@ def test_a_study_survives_a_node_dying_mid_job_with_the_rows_of_one_process(tmp_
             assert time.monotonic() < deadline and runner.is_alive(), failed
             time.sleep(0.2)
         time.sleep(1)  # partway into the first job, on the only worker node
-        assert runner.is_alive() and not list((tmp_path / "out").glob("*/jobs/*.json"))
+        assert runner.is_alive() and not list((tmp_path / "out").glob("jobs/*/*.json"))
         cluster.remove_node(worker)
         cluster.add_node(num_cpus=1)
         runner.join(timeout=600)
@@ -112,7 +141,7 @@ def test_a_study_survives_a_node_dying_mid_job_with_the_rows_of_one_process(tmp_
         cluster.shutdown()
     (cell,) = load_study(path)
     assert set(done) == {"lander"}
-    assert (tmp_path / "out" / "lander" / "lander.csv").read_bytes() == csv_bytes(one_process(cell.config))
+    assert gunzipped(tmp_path / "out" / "lander" / "lander.csv.gz") == csv_bytes(one_process(cell.config))
 
 
 def test_run_study_refuses_a_bad_chunk_size(tmp_path):

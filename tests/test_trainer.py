@@ -126,15 +126,26 @@ def test_non_finite_values_stop_the_run_naming_the_agent():
         trainer.step()
 
 
-def test_a_job_split_into_chunks_of_runs_gives_the_unsplit_jobs_rows():
-    # LunarLander: every parameter tensor's length stays a multiple of the SIMD width, so the
-    # rows are byte-identical (REPORT.md, "Known limits", says why 3-action tasks may differ)
-    whole = LockstepTrainer(TrainConfig("lunarlander", runs=4, episodes=3)).run()
-    chunks = [LockstepTrainer(TrainConfig("lunarlander", runs=2, episodes=3, first_run=f)).run()
-              for f in (0, 2)]
+@pytest.mark.parametrize("task", ["robo-medium", "lunarlander"])
+def test_a_job_split_into_chunks_of_runs_gives_the_unsplit_jobs_rows(task):
+    # robo-medium: 3 actions, so the tensors' lengths vary in their last SIMD vector with the
+    # agent count (docs/design.md, "Lockstep training")
+    episodes = 3 if task == "lunarlander" else 12
+    whole = LockstepTrainer(TrainConfig(task, runs=4, episodes=episodes)).run()
+    chunks = [LockstepTrainer(TrainConfig(task, runs=runs, episodes=episodes, first_run=first)).run()
+              for first, runs in ((0, 1), (1, 3))]
     joined = pd.concat(chunks).sort_values(["variant", "run", "episode"], kind="stable")
     assert csv_bytes(joined.reset_index(drop=True)) == csv_bytes(whole)
-    assert sorted(set(chunks[1].run)) == [2, 3]
+    assert sorted(set(chunks[1].run)) == [1, 2, 3]
+
+
+def test_a_one_variant_job_gives_that_variants_rows_of_the_two_variant_job():
+    """So studies train a HER run once for every cell that shares its seed and settings."""
+    both = LockstepTrainer(TrainConfig("mountaincar", runs=3, episodes=4)).run()
+    for variant in ("her", "oymb"):
+        alone = LockstepTrainer(TrainConfig("mountaincar", runs=3, episodes=4, variants=(variant,))).run()
+        part = both[both.variant == variant].reset_index(drop=True)
+        assert csv_bytes(alone) == csv_bytes(part)
 
 
 def test_epsilon_horizon_one_is_the_whole_run_and_a_fifth_reaches_the_floor_early():
