@@ -19,6 +19,7 @@ dependencies:
       - "jupyter==1.1.1"
       - "tqdm==4.70.1"
       - "ray==2.60.1"
+      - "scipy==1.17.1"
       - "pytest==9.2.0"
       - "hypothesis==6.173.2"
       - "ruff==0.17.7"

@@ -59,3 +59,34 @@ def maze(ax=None):
             color="white", fontsize=14, weight="bold")
     ax.set(title="Robo maze: start S, goals easy E, medium M, hard H", xticks=[], yticks=[])
     return ax
+
+
+def forest(rows: pd.DataFrame, title: str, ax=None):
+    """Each comparison's ratio (OYMB / HER) with its 95% interval, on a log scale; the paper's
+    claimed ratio, where a row has one, as a diamond."""
+    ax = ax or plt.subplots(figsize=(7, 0.32 * len(rows) + 1.2))[1]
+    y = range(len(rows))[::-1]
+    ax.errorbar(rows.ratio, y, xerr=[rows.ratio - rows.ratio_ci_low, rows.ratio_ci_high - rows.ratio],
+                fmt="o", color=VARIANT_COLOURS["oymb"], ecolor="grey", capsize=2, label="ratio, 95% CI")
+    if "claim_factor" in rows:
+        ax.scatter(rows.claim_factor, y, marker="D", color="black", s=18, label="the paper's claim")
+    ax.axvline(1.0, color="black", lw=0.8, ls="--")
+    ax.set_xscale("log")
+    ax.set(yticks=list(y), yticklabels=rows.label, title=title,
+           xlabel="final real-goal successes, HER + OYMB / HER (log scale)")
+    ax.legend(fontsize=8, loc="lower right")
+    return ax
+
+
+def ratio_by_setting(table: pd.DataFrame, setting: str, title: str, ax=None):
+    """Each task's ratio (OYMB / HER) with its 95% interval against a setting's value."""
+    ax = ax or plt.subplots(figsize=(6, 4))[1]
+    for i, (task, rows) in enumerate(table.groupby("task", sort=False)):
+        rows = rows.sort_values(setting)
+        ax.errorbar(rows[setting] * (1 + 0.03 * (i - 1)), rows.ratio,
+                    yerr=[rows.ratio - rows.ratio_ci_low, rows.ratio_ci_high - rows.ratio],
+                    marker="o", capsize=3, label=task)
+    ax.axhline(1.0, color="black", lw=0.8, ls="--")
+    ax.set(title=title, xlabel=setting, ylabel="HER + OYMB / HER, 95% CI")
+    ax.legend(fontsize=8)
+    return ax

@@ -2,17 +2,17 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from oymb import robo
-from oymb.paper import CLAIMS, verdict
+from oymb.paper import CLAIMS, Claim, verdict
 from oymb.result_files import atomic_write_text, read_verified_csv, write_csv
+from oymb.stats import compare, runs_to_settle
 from oymb.tasks import PAPER_TASKS, TASKS
-
-BOOTSTRAP_SAMPLES = 10_000
 
 
 def load_results(results_dir: Path | str, tasks=PAPER_TASKS) -> pd.DataFrame:
@@ -31,43 +31,35 @@ def final_successes(frame: pd.DataFrame) -> pd.DataFrame:
     ].sort_values(["task", "variant", "run"]).reset_index(drop=True)
 
 
-def ratio_with_ci(her: np.ndarray, oymb: np.ndarray, seed: int = 0) -> tuple[float, float, float]:
-    """mean(oymb) / mean(her) and its 95% percentile-bootstrap interval over paired runs.
+def paired_finals(finals: pd.DataFrame, task: str) -> pd.DataFrame:
+    """Final successes of ``task`` with one row per run and a column per variant."""
+    return finals[finals.task == task].pivot(index="run", columns="variant", values="final")
 
-    Runs are paired (run i has the same seed under both variants), so runs are resampled
-    together. Resamples with a zero HER mean are dropped; an undefined ratio is NaN.
-    """
-    her, oymb = np.asarray(her, float), np.asarray(oymb, float)
-    ratio = oymb.mean() / her.mean() if her.mean() > 0 else float("nan")
-    picks = np.random.default_rng(seed).integers(0, len(her), (BOOTSTRAP_SAMPLES, len(her)))
-    her_means, oymb_means = her[picks].mean(axis=1), oymb[picks].mean(axis=1)
-    ok = her_means > 0
-    if not ok.any():
-        return ratio, float("nan"), float("nan")
-    low, high = np.percentile(oymb_means[ok] / her_means[ok], [2.5, 97.5])
-    return float(ratio), float(low), float(high)
+
+def comparison_row(oymb: np.ndarray, her: np.ndarray, claim: Claim) -> dict:
+    """The statistics of one comparison against a claim: the ratio with its paired BCa interval,
+    the permutation test's p, the probability of improvement, the verdict and, while it is
+    inconclusive, the paired runs that would settle it."""
+    c = compare(oymb, her)
+    judged = verdict(claim, c.ratio, c.ratio_low, c.ratio_high)
+    return {
+        "runs": c.runs, "her_final_mean": c.her_mean, "oymb_final_mean": c.oymb_mean,
+        "ratio": c.ratio, "ratio_ci_low": c.ratio_low, "ratio_ci_high": c.ratio_high,
+        "p_value": c.p_value, "p_improvement": c.improvement,
+        "p_improvement_low": c.improvement_low, "p_improvement_high": c.improvement_high,
+        "paper_claim": claim.text, "verdict": judged,
+        "runs_to_settle": runs_to_settle(oymb, her, claim.factor) if judged == "inconclusive" else math.nan,
+    }
 
 
 def results_table(frame: pd.DataFrame) -> pd.DataFrame:
-    """One row per task: final successes per variant, their ratio with CI, the paper's claim."""
+    """One row per task: final successes per variant, their comparison, the paper's claim."""
     finals = final_successes(frame)
     rows = []
     for task in [t for t in TASKS if t in set(finals.task)]:
-        by = finals[finals.task == task].pivot(index="run", columns="variant", values="final")
-        ratio, low, high = ratio_with_ci(by["her"].to_numpy(), by["oymb"].to_numpy())
-        claim = CLAIMS[task]
-        rows.append({
-            "task": task,
-            "runs": len(by),
-            "episodes": int(frame[frame.task == task].episode.max()) + 1,
-            "her_final_mean": by["her"].mean(),
-            "oymb_final_mean": by["oymb"].mean(),
-            "ratio": ratio,
-            "ratio_ci_low": low,
-            "ratio_ci_high": high,
-            "paper_claim": claim.text,
-            "verdict": verdict(claim, ratio, low, high),
-        })
+        by = paired_finals(finals, task)
+        row = comparison_row(by["oymb"].to_numpy(), by["her"].to_numpy(), CLAIMS[task])
+        rows.append({"task": task, "episodes": int(frame[frame.task == task].episode.max()) + 1, **row})
     return pd.DataFrame(rows)
 
 

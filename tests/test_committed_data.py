@@ -32,7 +32,9 @@ def test_results_table_agrees_with_the_results_csvs():
     committed = pd.read_csv(DATA / "tables" / "results.csv")
     recomputed = results_table(load_results(DATA / "results"))
     assert list(committed.task) == list(recomputed.task)
-    for column in ("her_final_mean", "oymb_final_mean", "ratio", "ratio_ci_low", "ratio_ci_high"):
+    numbers = [c for c in committed.columns if c not in ("task", "paper_claim", "verdict")]
+    assert numbers == [c for c in recomputed.columns if c not in ("task", "paper_claim", "verdict")]
+    for column in numbers:
         np.testing.assert_allclose(committed[column], recomputed[column], rtol=1e-8, equal_nan=True)
     assert list(committed.verdict) == list(recomputed.verdict)
 

@@ -7,7 +7,8 @@ import pandas as pd
 import pytest
 
 from oymb.paper import CLAIMS, Claim, verdict
-from oymb.report import final_successes, hyperparameter_table, lidar_table, ratio_with_ci, to_markdown
+from oymb.report import final_successes, hyperparameter_table, lidar_table, to_markdown
+from oymb.stats import compare, probability_of_improvement, runs_to_settle
 from oymb.tasks import PAPER_TASKS, TASKS
 
 
@@ -19,14 +20,26 @@ def test_final_successes_take_each_runs_last_episode():
     assert final_successes(frame).final.tolist() == [1, 3]
 
 
-def test_ratio_and_interval():
-    her, oymb = np.array([10, 12, 8, 10]), np.array([20, 25, 15, 20])
-    ratio, low, high = ratio_with_ci(her, oymb)
-    assert ratio == pytest.approx(2.0)
-    assert low <= ratio <= high and high - low < 0.3  # the pairs are tightly coupled
-    same = ratio_with_ci(her, her)
-    assert same == (1.0, 1.0, 1.0)
-    assert math.isnan(ratio_with_ci(np.zeros(3), np.ones(3))[0])
+def test_ratio_interval_permutation_test_and_probability_of_improvement():
+    her, oymb = np.array([10, 12, 8, 10, 11, 9]), np.array([20, 25, 15, 20, 23, 17])
+    c = compare(oymb, her)
+    assert c.ratio == pytest.approx(2.0)
+    assert c.ratio_low <= c.ratio <= c.ratio_high and c.ratio_high - c.ratio_low < 0.3  # tightly paired
+    assert c.p_value == pytest.approx(2 / 2**6)  # exact: only all-flipped pairs are as extreme
+    assert c.improvement == 1.0
+    same = compare(her, her)
+    assert (same.ratio, same.p_value, same.improvement) == (1.0, 1.0, 0.5)
+    assert math.isnan(compare(np.ones(3), np.zeros(3)).ratio)
+    assert probability_of_improvement([1, 2, 3], [2, 2, 2]) == pytest.approx(0.5)
+
+
+def test_runs_to_settle_grow_with_the_spread_and_shrink_with_the_gap():
+    rng = np.random.default_rng(0)
+    her = rng.normal(10, 1, 20)
+    tight, loose = her * 1.2 + rng.normal(0, 0.5, 20), her * 1.2 + rng.normal(0, 3, 20)
+    assert runs_to_settle(tight, her, 1.0) < runs_to_settle(loose, her, 1.0)
+    assert runs_to_settle(tight, her, 1.0) < runs_to_settle(tight, her, 1.15)
+    assert runs_to_settle(her, her, 1.0) == math.inf
 
 
 def test_verdict_rule():

@@ -1,0 +1,240 @@
+"""OYMBReplayBuffer as a drop-in for Stable-Baselines3's HerReplayBuffer: every algorithm and
+setting HER works with, the box's composition, its pools' bookkeeping, saving and loading."""
+
+import numpy as np
+import pytest
+import torch as th
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from stable_baselines3 import DDPG, DQN, SAC, TD3, HerReplayBuffer
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.envs import BitFlippingEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+from oymb.sb3 import Composition, OYMBReplayBuffer, box
+
+N_BITS = 4
+SMALL = dict(policy_kwargs=dict(net_arch=[32]), learning_starts=40, batch_size=16, buffer_size=1000,
+             train_freq=1, seed=0)
+
+
+def bit_flipping(n_envs=1, continuous=False, image=False, vec_env_cls=None):
+    return make_vec_env(lambda: BitFlippingEnv(n_bits=N_BITS, continuous=continuous, image_obs_space=image,
+                                               max_steps=N_BITS), n_envs, vec_env_cls=vec_env_cls)
+
+
+def model(algo, env, **buffer_kwargs):
+    kwargs = {**SMALL, "policy_kwargs": dict(SMALL["policy_kwargs"])}
+    if algo is DQN:
+        kwargs["exploration_fraction"] = 0.5
+    return algo("MultiInputPolicy", env, replay_buffer_class=OYMBReplayBuffer,
+                replay_buffer_kwargs=dict(lam=0.25, **buffer_kwargs), **kwargs)
+
+
+@pytest.mark.parametrize("image", [False, True], ids=["vector", "image"])
+@pytest.mark.parametrize("algo", [DQN, SAC, TD3, DDPG], ids=lambda a: a.__name__)
+def test_trains_with_every_sb3_algorithm_that_takes_her(algo, image):
+    env = bit_flipping(continuous=algo is not DQN, image=image)
+    trained = model(algo, env, goal_selection_strategy="future")
+    trained.learn(60 if image else 200)  # a CNN update is slow: a few of them show it trains
+    buffer = trained.replay_buffer
+    assert isinstance(buffer, OYMBReplayBuffer)
+    composition = buffer.last_composition
+    assert composition.real + composition.relabelled + composition.rest == SMALL["batch_size"]
+    assert composition.relabelled + composition.real == round(SMALL["batch_size"] * 0.25)
+
+
+@pytest.mark.parametrize("strategy", ["final", "future", "episode"])
+@pytest.mark.parametrize("envs", ["one", "two", "two-subprocesses"])
+def test_trains_with_each_strategy_and_one_or_two_environments(strategy, envs):
+    vec_env_cls = SubprocVecEnv if "subprocesses" in envs else None
+    env = bit_flipping(1 if envs == "one" else 2, vec_env_cls=vec_env_cls)
+    try:
+        trained = model(DQN, env, goal_selection_strategy=strategy, n_sampled_goal=2)
+        trained.learn(200)
+        buffer = trained.replay_buffer
+        real, relabelled = buffer.pool_sizes()
+        assert 0 < real < 64 and relabelled > 0
+        buffer.lam = 1.0  # a batch of successes only: the real pool, then relabelled ones
+        sample = buffer.sample(64)
+        assert buffer.last_composition == Composition(real, 64 - real, 0)
+        assert (sample.rewards == 0).all()  # BitFlippingEnv: 0 at the goal, -1 elsewhere
+    finally:
+        env.close()
+
+
+def test_lambda_zero_samples_exactly_as_her_replay_buffer():
+    env = bit_flipping()
+    buffers = []
+    for cls, extra in ((HerReplayBuffer, {}), (OYMBReplayBuffer, {"lam": 0.0})):
+        buffer = cls(200, env.observation_space, env.action_space, env, goal_selection_strategy="future",
+                     **extra)
+        fill(buffer, env, steps=120, seed=3)
+        buffers.append(buffer)
+    for batch in (2, 7, 64):  # HerReplayBuffer itself fails at 1 on BitFlippingEnv
+        np.random.seed(batch)
+        expected = buffers[0].sample(batch)
+        np.random.seed(batch)
+        got = buffers[1].sample(batch)
+        assert buffers[1].last_composition == Composition(0, 0, batch)
+        for field in ("actions", "rewards", "dones"):
+            assert th.equal(getattr(expected, field), getattr(got, field))
+        for key in expected.observations:
+            assert th.equal(expected.observations[key], got.observations[key])
+            assert th.equal(expected.next_observations[key], got.next_observations[key])
+
+
+def fill(buffer, env, steps, seed):
+    """Random play into ``buffer``, as SB3's collect_rollouts stores it."""
+    rng = np.random.default_rng(seed)
+    env.seed(seed)
+    obs = env.reset()
+    for _ in range(steps):
+        action = rng.integers(N_BITS, size=env.num_envs)
+        next_obs, reward, done, infos = env.step(action)
+        stored_next = {k: v.copy() for k, v in next_obs.items()}
+        for i, d in enumerate(done):
+            if d:
+                for k in stored_next:
+                    stored_next[k][i] = infos[i]["terminal_observation"][k]
+        buffer.add(obs, stored_next, action, reward, done, infos)
+        obs = next_obs
+
+
+def test_lambda_follows_the_papers_schedule_per_finished_episode():
+    env = bit_flipping(2)
+    buffer = OYMBReplayBuffer(500, env.observation_space, env.action_space, env, n_envs=2,
+                              lam=0.5, delta=0.9, lam_limit=0.2)
+    fill(buffer, env, steps=60, seed=0)
+    assert buffer.episodes_done > 10
+    assert buffer.lam == pytest.approx(max(0.5 * 0.9 ** buffer.episodes_done, 0.2))
+
+
+def test_bad_settings_are_refused_in_one_line():
+    env = bit_flipping()
+    with pytest.raises(ValueError, match=r"^lam must lie in \[0, 1\], got 1.5$"):
+        OYMBReplayBuffer(100, env.observation_space, env.action_space, env, lam=1.5)
+    with pytest.raises(ValueError, match="lam_limit 0.9 is on the wrong side of lam 0.5"):
+        OYMBReplayBuffer(100, env.observation_space, env.action_space, env, lam=0.5, delta=0.9, lam_limit=0.9)
+
+
+def test_pools_drop_overwritten_episodes_when_the_buffer_wraps_around():
+    env = bit_flipping(2)
+    buffer = OYMBReplayBuffer(30, env.observation_space, env.action_space, env, n_envs=2,
+                              goal_selection_strategy="final", lam=0.75)
+    fill(buffer, env, steps=200, seed=1)
+    assert buffer.full
+    for _ in range(20):
+        buffer.sample(32)
+        for slots, envs, *_ in buffer.last_indices.values():
+            assert (buffer.ep_length[slots, envs] > 0).all()
+            unfinished = buffer._current_ep_start[envs] <= buffer.pos
+            in_running = unfinished & (slots >= buffer._current_ep_start[envs]) & (slots < buffer.pos)
+            assert not in_running.any()
+
+
+def test_the_unfinished_last_episode_is_sampled_only_once_truncated(tmp_path):
+    env = bit_flipping()
+    trained = model(DQN, env, goal_selection_strategy="final")
+    trained.learn(150)
+    buffer = trained.replay_buffer
+    running = np.arange(buffer._current_ep_start[0], buffer.pos)
+    assert len(running) > 0 and (buffer.ep_length[running, 0] == 0).all()
+    trained.save_replay_buffer(tmp_path / "buffer")
+    trained.load_replay_buffer(tmp_path / "buffer", truncate_last_traj=True)
+    truncated = trained.replay_buffer
+    assert (truncated.ep_length[running, 0] == len(running)).all()
+    assert truncated.relabel_successes[running[-1], 0] == 1  # its last step meets its own final goal
+
+
+def test_saving_and_loading_keeps_pools_and_lambda(tmp_path):
+    env = bit_flipping()
+    trained = model(DQN, env, goal_selection_strategy="future", delta=1.01, lam_limit=0.5)
+    trained.learn(300)
+    before = trained.replay_buffer
+    trained.save(tmp_path / "model")
+    trained.save_replay_buffer(tmp_path / "buffer")
+    loaded = DQN.load(tmp_path / "model", env=env)
+    loaded.load_replay_buffer(tmp_path / "buffer", truncate_last_traj=False)
+    after = loaded.replay_buffer
+    assert isinstance(after, OYMBReplayBuffer) and after.lam == before.lam > 0.25
+    assert after.episodes_done == before.episodes_done
+    np.testing.assert_array_equal(after.real_success, before.real_success)
+    np.testing.assert_array_equal(after.relabel_successes, before.relabel_successes)
+    assert after.pool_sizes() == before.pool_sizes()
+    loaded.learn(50, reset_num_timesteps=False)
+
+
+def test_box_agrees_with_the_lockstep_samplers_rule():
+    from oymb.buffer import HER, REAL
+    from oymb.sampler import composition_counts
+
+    class Pools:  # the counts composition_counts reads from a memory
+        def __init__(self, real, her):
+            self.count = {REAL: np.array([real]), HER: np.array([her])}
+
+    for real, her, lam, batch in [(0, 0, 0.5, 64), (3, 0, 0.5, 64), (0, 5, 0.25, 32), (100, 100, 0.65, 64),
+                                  (10, 1, 1.0, 16)]:
+        n_real, n_her, n_rest = composition_counts(np.array([lam]), batch, Pools(real, her))
+        assert box(batch, lam, real, her) == Composition(int(n_real[0]), int(n_her[0]), int(n_rest[0]))
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    episodes=st.lists(st.tuples(st.integers(1, 6), st.booleans()), min_size=1, max_size=25),
+    capacity=st.integers(8, 60),
+    lam=st.floats(0, 1),
+    batch=st.integers(1, 80),
+    strategy=st.sampled_from(["final", "future", "episode"]),
+    unfinished=st.integers(0, 5),
+)
+def test_composition_follows_the_box_and_draws_only_finished_live_episodes(
+    episodes, capacity, lam, batch, strategy, unfinished
+):
+    env = DummyVecEnv([lambda: BitFlippingEnv(n_bits=N_BITS, max_steps=10)])
+    buffer = OYMBReplayBuffer(capacity, env.observation_space, env.action_space, env,
+                              goal_selection_strategy=strategy, lam=lam)
+    goal = np.ones((1, N_BITS))
+    for i, (length, reaches) in enumerate(episodes + [(unfinished, False)]):
+        state = np.zeros((1, N_BITS))
+        for step in range(length):
+            last = step == length - 1 and i < len(episodes)  # the extra episode never ends
+            nxt = goal.copy() if last and reaches else np.eye(N_BITS)[[step % N_BITS]] * (step + 1) % 2
+            success = bool((nxt == goal).all())
+            obs = {"observation": state, "achieved_goal": state, "desired_goal": goal}
+            next_obs = {"observation": nxt, "achieved_goal": nxt, "desired_goal": goal}
+            buffer.add(obs, next_obs, np.array([[0]]), np.array([0.0 if success else -1.0]),
+                       np.array([last]), [{"is_success": success}])
+            state = nxt
+    if not (buffer.ep_length > 0).any():
+        return
+    real_pool, relabelled_pool = buffer.pool_sizes()
+    buffer.sample(batch)
+    assert buffer.last_composition == box(batch, lam, real_pool, relabelled_pool)
+    n = int(np.rint(batch * lam))
+    assert buffer.last_composition.real == min(n, real_pool)
+    assert buffer.last_composition.relabelled == (n - min(n, real_pool) if relabelled_pool else 0)
+    for slots, envs, *goal_slots in buffer.last_indices.values():
+        assert (buffer.ep_length[slots, envs] > 0).all()  # finished and not overwritten
+        assert not np.isin(slots, np.arange(buffer._current_ep_start[0], buffer.pos)).any()
+        if goal_slots:  # the goal comes from the same episode and is met
+            (goal_slots,) = goal_slots
+            assert (buffer.ep_start[goal_slots, envs] == buffer.ep_start[slots, envs]).all()
+            met = (buffer.next_observations["achieved_goal"][slots, envs]
+                   == buffer.next_observations["achieved_goal"][goal_slots, envs]).all(axis=-1)
+            assert met.all()
+    if "real" in buffer.last_indices:
+        slots, envs = buffer.last_indices["real"]
+        assert buffer.real_success[slots, envs].all()
+
+
+def test_dqn_with_oymb_solves_bit_flipping_with_ten_bits():
+    """SB3's own check that DQN + HER solves BitFlippingEnv(n_bits=10), with OYMB's buffer."""
+    env = make_vec_env(lambda: BitFlippingEnv(n_bits=10, continuous=False), 2)
+    trained = DQN("MultiInputPolicy", env, replay_buffer_class=OYMBReplayBuffer,
+                  replay_buffer_kwargs=dict(n_sampled_goal=5, goal_selection_strategy="future", lam=0.25),
+                  learning_rate=5e-4, train_freq=1, gradient_steps=2, learning_starts=100,
+                  exploration_final_eps=0.02, target_update_interval=500, seed=0, batch_size=32,
+                  buffer_size=int(1e5))
+    trained.learn(total_timesteps=5000)
+    assert np.mean(trained.ep_success_buffer) > 0.90
