@@ -1,5 +1,7 @@
 """The tasks as goal envs (docs/design.md, "Goals")."""
 
+from typing import NamedTuple
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -55,15 +57,22 @@ def test_mountaincar_success_is_position_at_least_goal():
     assert r.tolist() == [0.0, 1.0, 1.0]
 
 
-def lander_episodes(policy: str, seeds: range):
-    """(compute_reward at the last step, the real landing outcome) per episode.
+class Step(NamedTuple):
+    computed: float
+    """The goal env's compute_reward under the real goal (checked equal to its reward)."""
+    terminated: bool
+    ended: bool
+    raw: np.ndarray
+    """The plain LunarLander-v3's observation (checked equal to the goal env's)."""
+    raw_terminated: bool
+    lander: gym.Env
+    """The plain lander, unwrapped, after the step."""
 
-    The outcome comes from a plain LunarLander-v3 fed the same seed and actions: at rest
-    (not awake), not crashed, between the flags.
-    """
-    goal_env, plain = make_goal_env("lunarlander"), gym.make("LunarLander-v3")
+
+def side_by_side(name: str, policy: str, seeds: range):
+    """Play task ``name`` and a plain LunarLander-v3 on the same seeds and actions: each step."""
+    goal_env, plain = make_goal_env(name), gym.make("LunarLander-v3")
     rng = np.random.default_rng(0)
-    pairs = []
     for seed in seeds:
         obs, _ = goal_env.reset(seed=seed)
         raw, _ = plain.reset(seed=seed)
@@ -72,14 +81,22 @@ def lander_episodes(policy: str, seeds: range):
             obs, reward, terminated, truncated, info = goal_env.step(action)
             raw, _, raw_terminated, _, _ = plain.step(action)
             assert np.array_equal(obs["observation"], raw)
-            if terminated or truncated:
+            computed = goal_env.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+            assert computed == reward
+            ended = terminated or truncated
+            yield Step(float(computed), terminated, ended, raw, raw_terminated, plain.unwrapped)
+            if ended:
                 break
-        lander = plain.unwrapped
-        landed = raw_terminated and not lander.game_over and not lander.lander.awake
-        real = landed and abs(raw[0]) <= 0.2
-        computed = goal_env.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
-        assert computed == reward
-        pairs.append((bool(computed == 1.0), bool(real)))
+
+
+def lander_episodes(policy: str, seeds: range):
+    """(compute_reward at the last step, the real landing outcome) per episode: at rest (not
+    awake), not crashed, between the flags, read off the plain lander."""
+    pairs = []
+    for step in side_by_side("lunarlander", policy, seeds):
+        if step.ended:
+            landed = step.raw_terminated and not step.lander.game_over and not step.lander.lander.awake
+            pairs.append((step.computed == 1.0, bool(landed and abs(step.raw[0]) <= 0.2)))
     return pairs
 
 
@@ -116,30 +133,17 @@ def test_int_discrete_accepts_exactly_what_discrete_accepts():
 
 
 def touchdown_steps(name: str, policy: str, seeds: range):
-    """Per step of each episode: (compute_reward under the real goal, the definition read off
-    a plain LunarLander-v3 fed the same seed and actions), and whether the episode ended."""
-    goal_env, plain = make_goal_env(name), gym.make("LunarLander-v3")
-    rng = np.random.default_rng(0)
+    """Per step: (compute_reward under the real goal, the definition read off the plain lander);
+    a step meeting the definition ends the episode."""
     steps = []
-    for seed in seeds:
-        obs, _ = goal_env.reset(seed=seed)
-        raw, _ = plain.reset(seed=seed)
-        while True:
-            action = heuristic(plain.unwrapped, raw) if policy == "heuristic" else rng.integers(4)
-            obs, reward, terminated, truncated, info = goal_env.step(action)
-            raw, _, raw_terminated, raw_truncated, _ = plain.step(action)
-            lander = plain.unwrapped
-            down = all(leg.ground_contact for leg in lander.legs)
-            if name == "lunarlander-gentle":
-                vx, vy, angle = raw[2], raw[3], raw[4]
-                down = down and np.hypot(vx, vy) < 0.2 and abs(angle) < 0.2
-            real = down and abs(raw[0]) <= 0.2 and abs(raw[1]) <= 0.2
-            computed = goal_env.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
-            assert computed == reward
-            steps.append((bool(computed == 1.0), bool(real)))
-            assert terminated == (raw_terminated or real)  # success ends the episode
-            if terminated or truncated:
-                break
+    for step in side_by_side(name, policy, seeds):
+        down = all(leg.ground_contact for leg in step.lander.legs)
+        if name == "lunarlander-gentle":
+            vx, vy, angle = step.raw[2], step.raw[3], step.raw[4]
+            down = down and np.hypot(vx, vy) < 0.2 and abs(angle) < 0.2
+        real = down and abs(step.raw[0]) <= 0.2 and abs(step.raw[1]) <= 0.2
+        steps.append((step.computed == 1.0, bool(real)))
+        assert step.terminated == (step.raw_terminated or real)  # success ends the episode
     return steps
 
 
