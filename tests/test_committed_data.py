@@ -41,6 +41,6 @@ def test_results_table_agrees_with_the_results_csvs():
 
 def test_report_shows_the_committed_tables_verbatim():
     report = (DATA.parent / "REPORT.md").read_text()
-    for name in ("results", "table3_hyperparameters", "table1_lidar"):
+    for name in ("results", "table3_hyperparameters", "table1_lidar", "sb3_bitflip"):
         table = (DATA / "tables" / f"{name}.md").read_text().strip()
         assert table in report, f"REPORT.md does not show data/tables/{name}.md as it is"
