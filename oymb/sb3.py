@@ -137,7 +137,7 @@ class OYMBReplayBuffer(HerReplayBuffer):
         """Per transition of ``episode`` (its slots, in order), how many of its candidate goals
         it meets."""
         length = len(episode)
-        first, goal_at = self._candidate_goals(np.zeros(length, np.int64) + length, np.arange(length))
+        first, goal_at = self._candidate_goals(np.full(length, length), np.arange(length))
         counts = np.zeros(length, np.int64)
         for lo in range(0, len(first), PAIR_CHUNK):
             t, j = first[lo : lo + PAIR_CHUNK], goal_at[lo : lo + PAIR_CHUNK]
@@ -176,27 +176,33 @@ class OYMBReplayBuffer(HerReplayBuffer):
 
     # ---- sampling ------------------------------------------------------------------------
 
-    def pool_sizes(self) -> tuple[int, int]:
-        """(real successes, relabelled successes) among the transitions that may be sampled:
-        those of finished episodes not yet overwritten; a relabelled success counts once per goal."""
+    def _pools(self) -> tuple[np.ndarray, np.ndarray]:
+        """Flat (slot, env) indices of the real successes, and each slot's count of relabelled
+        successes, among the transitions that may be sampled: those of finished episodes not
+        yet overwritten."""
         valid = self.ep_length > 0
-        return int(np.sum(self.real_success & valid)), int(np.sum(self.relabel_successes * valid))
+        return np.flatnonzero(self.real_success & valid), (self.relabel_successes * valid).reshape(-1)
+
+    def pool_sizes(self) -> tuple[int, int]:
+        """(real successes, relabelled successes) that may be sampled; a relabelled success
+        counts once per goal."""
+        real_pool, weights = self._pools()
+        return len(real_pool), int(weights.sum())
 
     def sample(self, batch_size: int, env: VecNormalize | None = None) -> DictReplayBufferSamples:  # type: ignore[override]
-        valid = self.ep_length > 0
-        real_pool = np.flatnonzero(self.real_success & valid)
-        weights = (self.relabel_successes * valid).reshape(-1)
+        real_pool, weights = self._pools()
         relabelled_pool = np.flatnonzero(weights)
         counts = box(batch_size, self.lam, len(real_pool), int(weights.sum()))
+        shape = self.ep_length.shape
         parts, self.last_indices = [], {}
         if counts.real:
-            slots, envs = np.unravel_index(np.random.choice(real_pool, counts.real), valid.shape)
+            slots, envs = np.unravel_index(np.random.choice(real_pool, counts.real), shape)
             self.last_indices["real"] = (slots, envs)
             parts.append(self._get_real_samples(slots, envs, env))
         if counts.relabelled:
             cumulative = np.cumsum(weights[relabelled_pool])
             picks = np.searchsorted(cumulative, np.random.random(counts.relabelled) * cumulative[-1], "right")
-            slots, envs = np.unravel_index(relabelled_pool[picks], valid.shape)
+            slots, envs = np.unravel_index(relabelled_pool[picks], shape)
             goal_slots = self._successful_goal_slots(slots, envs)
             self.last_indices["relabelled"] = (slots, envs, goal_slots)
             parts.append(self._get_relabelled_samples(slots, envs, goal_slots, env))

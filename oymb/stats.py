@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import stats
@@ -35,9 +35,6 @@ class Comparison:
     improvement_low: float
     improvement_high: float
     """Its 95% percentile bootstrap interval (runs resampled within each variant)."""
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 def _ratio(oymb, her, axis=-1):

@@ -32,7 +32,7 @@ from tqdm.auto import tqdm
 from oymb.config import TrainConfig
 from oymb.lock import FolderLock
 from oymb.provenance import code_fingerprint, provenance
-from oymb.result_files import read_verified_csv, write_json, write_result
+from oymb.result_files import csv_bytes, read_verified_csv, write_json, write_result
 from oymb.tasks import get_task
 
 CELL_KEYS = {"task", "variants", "runs", "episodes", "seed", "lam", "delta", "lam_limit",
@@ -41,8 +41,6 @@ CELL_KEYS = {"task", "variants", "runs", "episodes", "seed", "lam", "delta", "la
 CELL_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 LOCAL_ONLY = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
 """Environment for an embedded Ray instance: with it Ray binds 127.0.0.1, not the network."""
-
-
 JOB_FACTS = ("host", "node", "wall_time_s", "agent_steps", "peak_rss_mib")
 """What a cell's JSON records of each job it took rows from."""
 
@@ -157,7 +155,6 @@ def run_job(config: dict) -> dict:
     """Train one job (a Ray task's body): its CSV bytes, where it ran, its time and peak memory."""
     import torch
 
-    from oymb.result_files import csv_bytes
     from oymb.trainer import LockstepTrainer
 
     torch.set_num_threads(1)
@@ -238,7 +235,6 @@ def connect(address: str | None) -> None:
 def run_study(path: Path | str, out: Path | str, address: str | None = None, chunk_runs: int = 10,
               progress: bool | None = None) -> dict[str, pd.DataFrame]:
     """Run every unfinished job of the study in ``path`` into ``out``; the cells' results."""
-
     if not isinstance(chunk_runs, int) or chunk_runs <= 0:
         raise StudyError(f"--chunk-runs must be a positive integer, got {chunk_runs!r}")
     cells = load_study(path)
