@@ -1,7 +1,10 @@
-"""Minibatch sampling: the OYMB box (docs/design.md, "The OYMB box"); lambda 0 is vanilla HER.
+"""Minibatch samplers (docs/design.md, "Samplers" and "The OYMB box").
 
 A sampler only chooses indices into a :class:`~oymb.buffer.HerReplayMemory`; the memory's
-``gather`` fetches them. Each draw reports its composition.
+``gather`` fetches them (as Stable-Baselines3's buffers separate ``sample`` from gathering).
+Each job's agents are grouped by variant, and each group has one sampler: ``UniformSampler``
+(vanilla HER) and ``OYMBSampler`` (the OYMB box) here, the prioritised ones in ``oymb.per``.
+Each draw reports its composition.
 """
 
 from __future__ import annotations
@@ -24,7 +27,9 @@ class Draw(NamedTuple):
     n_her: np.ndarray
     """Per agent, how many came from the HER pool."""
     n_uniform: np.ndarray
-    """Per agent, how many were drawn uniformly from the whole memory."""
+    """Per agent, how many came from the whole memory (uniformly, or by priority)."""
+    weights: np.ndarray | None = None
+    """Importance weights (agents, batch) float32, or None where every weight is 1."""
 
 
 def composition_counts(
@@ -34,7 +39,7 @@ def composition_counts(
 
     ``lam`` is aligned with ``agents`` (default: every agent of the memory, in order).
     Rule for a short or empty HER pool: HER draws are with replacement, so a short pool is
-    reused; an empty pool hands its n_her draws to the uniform part.
+    reused; an empty pool hands its n_her draws to the whole memory.
     """
     agents = slice(None) if agents is None else agents
     n = np.rint(batch_size * np.asarray(lam, float)).astype(np.int64)
@@ -55,9 +60,7 @@ def draw(
     rows = np.arange(memory.n_agents) if agents is None else np.asarray(agents)
     batch = uniforms.shape[1]
     n_real, n_her, n_uniform = composition_counts(lam, batch, memory, agents)
-    position = np.arange(batch)[None, :]
-    is_real = position < n_real[:, None]
-    is_her = ~is_real & (position < (n_real + n_her)[:, None])
+    is_real, is_her = pool_positions(n_real, n_her, batch)
     indices = np.floor(uniforms * memory.size[rows][:, None]).astype(np.int64)
     for kind, chosen in ((REAL, is_real), (HER, is_her)):
         if chosen.any():
@@ -67,33 +70,85 @@ def draw(
     return Draw(indices, n_real, n_her, n_uniform)
 
 
-class OYMBSampler:
-    """Each agent's minibatch sampler: OYMB at its own lambda on ``schedule``, or vanilla HER.
+def pool_positions(n_real: np.ndarray, n_her: np.ndarray, batch: int) -> tuple[np.ndarray, np.ndarray]:
+    """Which batch positions the real pool and the HER pool fill: the first n_real, then n_her."""
+    position = np.arange(batch)[None, :]
+    is_real = position < n_real[:, None]
+    return is_real, ~is_real & (position < (n_real + n_her)[:, None])
 
-    Agents where ``is_oymb`` is False stay at lambda 0 (uniform over the memory, the HER
-    baseline); the others start at ``schedule.initial()`` and move by the schedule after each
-    of their episodes. Draws within each pool and over the whole memory are uniform with
-    replacement.
+
+class Sampler:
+    """Chooses the minibatches of one variant's agents: global indices ``agents`` (ascending,
+    contiguous) of a job whose config is ``config``.
+
+    The interface the trainer uses: ``sample`` before each update, ``learned`` after it (with
+    each drawn tuple's TD error), ``end_episode`` when an agent finishes one, ``facts`` for the
+    episode's row, and ``state_dict``/``load_state_dict`` for checkpoints. A subclass overrides
+    ``sample`` and whichever of the others it needs.
     """
 
-    def __init__(self, schedule: Schedule, is_oymb: np.ndarray):
-        self.schedule = schedule
-        self.is_oymb = np.asarray(is_oymb, bool)
-        self.lam = np.where(self.is_oymb, schedule.initial(), 0.0)
+    prioritised = False
+    """Whether draws carry importance weights (and rows record their mean and beta)."""
+
+    def __init__(self, config, agents: np.ndarray, schedule: Schedule | None = None):
+        self.config = config
+        self.agents = np.asarray(agents, np.int64)
+        self.first = int(self.agents[0]) if len(self.agents) else 0
+
+    def local(self, agents: np.ndarray) -> np.ndarray | slice:
+        """Positions of global ``agents`` in this sampler's arrays (a slice when all of them)."""
+        return slice(None) if len(agents) == len(self.agents) else np.asarray(agents) - self.first
 
     def sample(self, memory: HerReplayMemory, uniforms: np.ndarray, agents: np.ndarray) -> Draw:
-        """One minibatch for each of ``agents`` (ascending) from ``uniforms`` in [0, 1),
-        shape (len(agents), batch)."""
-        lam = self.lam if len(agents) == len(self.lam) else self.lam[agents]
-        return draw(memory, lam, uniforms, agents)
+        """One minibatch for each of ``agents`` (ascending, all this sampler's) from
+        ``uniforms`` in [0, 1), shape (len(agents), batch)."""
+        raise NotImplementedError
+
+    def learned(self, agents: np.ndarray, draw: Draw, td_errors: np.ndarray) -> None:
+        """After the update on ``draw``: each drawn tuple's TD error (agents, batch)."""
 
     def end_episode(self, agent: int, episodes_done: int) -> None:
-        """Advance ``agent``'s lambda after it has finished ``episodes_done`` episodes."""
-        if self.is_oymb[agent]:
-            self.lam[agent] = self.schedule.next(self.lam[agent : agent + 1], np.array([episodes_done]))[0]
+        """``agent`` has finished ``episodes_done`` episodes."""
+
+    def facts(self, agent: int) -> dict:
+        """What the row of ``agent``'s running episode records of the sampler."""
+        return {"lam": float("nan")}
 
     def state_dict(self) -> dict:
-        return {"lam": self.lam.copy()}
+        return {}
 
     def load_state_dict(self, state: dict) -> None:
+        pass
+
+
+class UniformSampler(Sampler):
+    """Vanilla HER: uniform over the whole memory, with replacement (the OYMB box at lambda 0)."""
+
+    def sample(self, memory, uniforms, agents):
+        return draw(memory, np.zeros(len(agents)), uniforms, agents)
+
+
+class OYMBSampler(Sampler):
+    """The OYMB box at each agent's own lambda, which starts at ``schedule.initial()`` (default:
+    the config's multiplicative schedule) and moves by the schedule after each episode."""
+
+    def __init__(self, config, agents, schedule=None):
+        super().__init__(config, agents)
+        self.schedule = schedule or config.schedule()
+        self.lam = np.full(len(self.agents), self.schedule.initial())
+
+    def sample(self, memory, uniforms, agents):
+        return draw(memory, self.lam[self.local(agents)], uniforms, agents)
+
+    def end_episode(self, agent, episodes_done):
+        i = agent - self.first
+        self.lam[i] = self.schedule.next(self.lam[i : i + 1], np.array([episodes_done]))[0]
+
+    def facts(self, agent):
+        return {"lam": float(self.lam[agent - self.first])}
+
+    def state_dict(self):
+        return {"lam": self.lam.copy()}
+
+    def load_state_dict(self, state):
         self.lam[:] = state["lam"]
