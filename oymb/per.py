@@ -127,7 +127,8 @@ class PrioritisedSampler(Sampler):
         weights = (size * probability) ** -self.beta(rows)[:, None]
         if part is not None:
             weights = np.where(part, weights, 0.0)
-        weights /= weights.max(axis=1, keepdims=True)
+        top = weights.max(axis=1, keepdims=True)
+        weights /= np.where(top > 0, top, 1.0)  # a row whose batch is all guaranteed has no part
         return slots, weights
 
     def sample(self, memory, uniforms, agents):
