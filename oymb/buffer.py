@@ -18,6 +18,10 @@ from oymb.goal_envs import GoalEnv
 NO_POOL, REAL, HER = 0, 1, 2
 POOL_NAMES = {REAL: "real", HER: "her"}
 STRATEGIES = ("final", "future")
+HER_SUCCESS = ("equal", "task")
+"""Which relabelled tuples succeed (docs/design.md, "HER"): ``equal``, the paper's box (reward 1
+only when the achieved goal equals g' exactly), or ``task``, the task's own success test on g'
+(its ``compute_reward``, as Stable-Baselines3 and gymnasium-robotics do)."""
 
 
 class Transitions(NamedTuple):
@@ -47,8 +51,8 @@ class HerReplayMemory:
     Real transitions are added as they happen (:meth:`add`); :meth:`end_episode` stores the
     episode again under relabelled goals: ``"final"`` uses the achieved goal of the episode's
     last state (the paper's), ``"future"`` uses ``her_k`` achieved goals drawn from each
-    step's own future (Andrychowicz et al., 2017). Relabelled rewards come from the goal env's
-    ``compute_reward`` and goal-dependent observation features are recomputed for the new goal.
+    step's own future (Andrychowicz et al., 2017). Relabelled rewards follow ``her_success``
+    (``HER_SUCCESS``) and goal-dependent observation features are recomputed for the new goal.
     A relabelled tuple counts as terminal when it succeeds under its goal or the real one ended
     the episode. Relabelled copies whose goal equals the real goal are not stored (duplicates).
     """
@@ -61,9 +65,12 @@ class HerReplayMemory:
         max_episode_steps: int,
         strategy: str = "final",
         her_k: int = 4,
+        her_success: str = "equal",
     ):
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown HER strategy {strategy!r}; expected one of {STRATEGIES}")
+        if her_success not in HER_SUCCESS:
+            raise ValueError(f"unknown her_success {her_success!r}; expected one of {HER_SUCCESS}")
         copies = 1 + (her_k if strategy == "future" else 1)
         if capacity < copies * max_episode_steps:
             raise ValueError(
@@ -71,7 +78,7 @@ class HerReplayMemory:
                 f"({copies} copies of a {max_episode_steps}-step episode)"
             )
         self.env = goal_env
-        self.strategy, self.her_k = strategy, her_k
+        self.strategy, self.her_k, self.her_success = strategy, her_k, her_success
         self.n_agents, self.capacity = n_agents, capacity
         obs_dim = goal_env.observation_space["observation"].shape[0]
         goal_dim = goal_env.observation_space["desired_goal"].shape[0]
@@ -86,6 +93,8 @@ class HerReplayMemory:
             setattr(self, field, self.rows[..., columns])
         self.pos = np.zeros(n_agents, np.int64)
         self.size = np.zeros(n_agents, np.int64)
+        self.added = np.zeros(n_agents, np.int64)
+        """Tuples each agent has ever written (its slots are written in ring order)."""
         # pools: pool[kind][a, :count[kind][a]] are slots; pool_of/pool_at locate a slot.
         self.pool = {REAL: np.zeros(shape, np.int32), HER: np.zeros(shape, np.int32)}
         self.count = {REAL: np.zeros(n_agents, np.int64), HER: np.zeros(n_agents, np.int64)}
@@ -151,7 +160,10 @@ class HerReplayMemory:
             return
         src = slots[step_of]
         next_achieved = achieved[step_of + 1]
-        reward = self.env.compute_reward(next_achieved, goals, None).astype(np.float32)
+        if self.her_success == "equal":
+            reward = np.all(next_achieved == goals, axis=-1).astype(np.float32)
+        else:
+            reward = self.env.compute_reward(next_achieved, goals, None).astype(np.float32)
         obs = self.env.observation_for_goal(self.obs[agent, src], achieved[step_of], goals)
         next_obs = self.env.observation_for_goal(self.next_obs[agent, src], next_achieved, goals)
         terminated = np.maximum(self.terminated[agent, src], reward)
@@ -182,6 +194,7 @@ class HerReplayMemory:
             self._evict(a, slots[np.repeat(agents, counts) == a])
         self.pos[agents] = (self.pos[agents] + counts) % self.capacity
         self.size[agents] = np.minimum(self.size[agents] + counts, self.capacity)
+        self.added[agents] += counts
         return slots
 
     def _evict(self, agent: int, slots: np.ndarray) -> None:
@@ -235,6 +248,7 @@ class HerReplayMemory:
             "rows": rows,
             "pos": self.pos.copy(),
             "size": self.size.copy(),
+            "added": self.added.copy(),
             "episode": [self._episode_start.copy(), self._episode_len.copy(),
                         self._episode_achieved.copy()],
         }
@@ -253,7 +267,7 @@ class HerReplayMemory:
             for f, per_agent in state["rows"].items():
                 for a, rows in enumerate(per_agent):
                     getattr(self, f)[a, state["start"][a] : state["start"][a] + len(rows)] = rows
-            self.pos[:], self.size[:] = state["pos"], state["size"]
+            self.pos[:], self.size[:], self.added[:] = state["pos"], state["size"], state["added"]
         last = states[-1]
         start, length, achieved = last["episode"]
         self._episode_start[:], self._episode_len[:], self._episode_achieved[:] = start, length, achieved

@@ -4,16 +4,32 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 from pathlib import Path
 
-from oymb.config import VARIANTS, TrainConfig
+from oymb.config import Setting, TrainConfig, settings
 from oymb.divergence import DivergenceError
 from oymb.run import DEFAULT_THREADS, Interrupted, JobError, train
 from oymb.tasks import TASKS
+from oymb.variants import VARIANTS
+
+
+class Formatter(argparse.HelpFormatter):
+    """Help text wrapped at spaces only, so names like robo-medium stay whole."""
+
+    def _split_lines(self, text, width):
+        return textwrap.wrap(" ".join(text.split()), width, break_on_hyphens=False)
+
+    def _fill_text(self, text, width, indent):
+        return textwrap.fill(" ".join(text.split()), width, initial_indent=indent,
+                             subsequent_indent=indent, break_on_hyphens=False)
 
 
 class Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line on stderr and exit status 2."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, formatter_class=Formatter, **kwargs)
 
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message}\n")
@@ -49,6 +65,44 @@ def number(text: str) -> float:
     return value
 
 
+def variant_names(text: str) -> list[str]:
+    """A comma-separated list of variants (``--variants her,per`` or ``--variants her per``)."""
+    names = [name for name in text.split(",") if name]
+    for name in names:
+        if name not in VARIANTS:
+            raise argparse.ArgumentTypeError(
+                f"unknown variant {name!r}; expected one of: {', '.join(VARIANTS)}")
+    return names
+
+
+PARSERS = {"positive": positive_int, "count": non_negative_int, "number": number, "choice": str,
+           "names": variant_names}
+"""How each kind of setting (``oymb.config.setting``) is read from the command line."""
+
+
+def add_setting(parser: argparse.ArgumentParser, setting: Setting) -> None:
+    """The flag of one ``TrainConfig`` field, with its docstring as help."""
+    shown = ",".join(setting.default) if isinstance(setting.default, tuple) else setting.default
+    helptext = setting.help + ("" if setting.default is None else f" (default {shown})")
+    options = {"type": PARSERS[setting.kind], "help": helptext.replace("%", "%%")}
+    if setting.kind == "choice":
+        options |= {"choices": setting.choices, "metavar": "{" + ",".join(setting.choices) + "}"}
+    if setting.kind == "names":
+        options |= {"nargs": "+", "metavar": "NAME"}
+    if setting.name == "task":
+        options |= {"required": True, "metavar": "NAME",
+                    "help": f"{setting.help} One of: {', '.join(setting.choices)}."}
+    parser.add_argument(setting.flag, **options)
+
+
+def config_from(args: argparse.Namespace) -> TrainConfig:
+    """The ``TrainConfig`` the flags describe; flags left out keep the field's default."""
+    given = {s.name: getattr(args, s.name) for s in settings() if getattr(args, s.name) is not None}
+    if "variants" in given:
+        given["variants"] = tuple(name for names in given["variants"] for name in names)
+    return TrainConfig(**given)
+
+
 def build_parser() -> Parser:
     parser = Parser(prog="oymb", description="OYMB: HER with the Or-Your-Money-Back sampler.")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
@@ -57,28 +111,14 @@ def build_parser() -> Parser:
     )
     p = commands.add_parser(
         "train",
-        help="train HER and HER+OYMB on one task",
-        description=f"Train every run of a task under HER and HER+OYMB. Tasks: {tasks}. "
+        help="train HER and its samplers on one task",
+        description=f"Train every run of a task under each variant ({', '.join(VARIANTS)}), "
+        f"in lockstep on the same seeds. Tasks: {tasks}. "
         "Flags left out take the task table's (paper-scale) values. Re-running the same "
         "command with the same --out resumes from its last checkpoint.",
     )
-    p.add_argument("--task", required=True, choices=list(TASKS), metavar="NAME",
-                   help=f"one of: {', '.join(TASKS)}")
-    p.add_argument("--runs", type=positive_int, help="runs per variant")
-    p.add_argument("--episodes", type=positive_int, help="episodes per run")
-    p.add_argument("--seed", type=non_negative_int, default=0, help="root seed (default 0)")
-    p.add_argument("--lam", type=number, help="OYMB's initial lambda, in [0, 1]")
-    p.add_argument("--delta", type=number, help="OYMB's per-episode factor on lambda, > 0")
-    p.add_argument("--lam-limit", type=number, help="OYMB's floor (delta < 1) or cap (delta > 1)")
-    p.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
-    p.add_argument("--her-strategy", choices=("final", "future"), default="final")
-    p.add_argument("--her-k", type=positive_int, default=4, help="goals per step for 'future'")
-    p.add_argument("--epsilon-horizon", type=number, default=1.0, metavar="FRACTION",
-                   help="fraction of the episodes over which epsilon anneals to 0.01 (default 1)")
-    p.add_argument("--first-run", type=non_negative_int, default=0,
-                   help="index of the first run: trains runs FIRST .. FIRST + RUNS - 1 (default 0)")
-    p.add_argument("--capacity", type=positive_int, help="memory slots per agent")
-    p.add_argument("--batch-size", type=positive_int, help="minibatch size (default 64)")
+    for setting in settings():
+        add_setting(p, setting)
     p.add_argument("--threads", type=positive_int, default=DEFAULT_THREADS,
                    help=f"torch threads (default {DEFAULT_THREADS})")
     p.add_argument("--checkpoint-every", type=number, default=120.0, metavar="SECONDS")
@@ -102,14 +142,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "study":
         return study(parser, args)
-    config = TrainConfig(
-        task=args.task, runs=args.runs, episodes=args.episodes, seed=args.seed, lam=args.lam,
-        delta=args.delta, lam_limit=args.lam_limit, variants=tuple(args.variants),
-        her_strategy=args.her_strategy, her_k=args.her_k, capacity=args.capacity,
-        batch_size=args.batch_size, epsilon_horizon=args.epsilon_horizon, first_run=args.first_run,
-    )
     try:
-        config = config.resolve()
+        config = config_from(args).resolve()
         if args.checkpoint_every <= 0:
             raise ValueError(f"--checkpoint-every must be > 0 seconds, got {args.checkpoint_every}")
         train(config, args.out, checkpoint_every=args.checkpoint_every, threads=args.threads,

@@ -1,18 +1,23 @@
-"""``TrainConfig``: one lockstep training job, its defaults from the task table, validated."""
+"""``TrainConfig``: one lockstep training job, its defaults from the task table, validated.
+
+Its fields are the project's one list of settings: the command line's flags and a study
+cell's keys are generated from them (``settings()``), with each field's docstring as its help.
+"""
 
 from __future__ import annotations
 
+import ast
+import inspect
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field, fields
+from functools import cache
 
 import numpy as np
 
-from oymb.buffer import STRATEGIES
+from oymb.buffer import HER_SUCCESS, STRATEGIES
 from oymb.schedules import EpsilonSchedule, MultiplicativeSchedule, Schedule
-from oymb.tasks import get_task
-
-VARIANTS = ("her", "oymb")
-"""``her``: the memory sampled uniformly (the baseline); ``oymb``: sampled by the OYMB box."""
+from oymb.tasks import TASKS, Task, get_task
+from oymb.variants import DEFAULT_VARIANTS, SAMPLER_SETTINGS, VARIANTS, get_variant
 
 
 def agent_seed(seed: int, run: int) -> int:
@@ -20,72 +25,106 @@ def agent_seed(seed: int, run: int) -> int:
     return int(np.random.SeedSequence([seed, run]).generate_state(1)[0])
 
 
+def setting(default, kind: str, choices=None, study: bool = True):
+    """A config field with how it is parsed: ``kind`` is one of ``positive``, ``count`` (a
+    non-negative integer), ``number``, ``choice`` (of ``choices``) or ``names`` (a list of
+    ``choices``); ``study=False`` keeps it off a study cell's keys."""
+    return field(default=default, metadata={"kind": kind, "choices": choices, "study": study})
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """One lockstep training job; ``None`` fields take the task table's value."""
 
-    task: str
-    """Task name, a key of ``oymb.tasks.TASKS``."""
-    runs: int | None = None
+    task: str = setting(None, "choice", tuple(TASKS))
+    """Task name, a key of the task table."""
+    runs: int | None = setting(None, "positive")
     """Runs per variant."""
-    episodes: int | None = None
+    episodes: int | None = setting(None, "positive")
     """Episodes per run."""
-    seed: int = 0
+    seed: int = setting(0, "count")
     """Root seed; run i is seeded from (seed, i) under every variant."""
-    lam: float | None = None
-    """OYMB's initial lambda."""
-    delta: float | None = None
-    """OYMB's per-episode multiplicative change of lambda."""
-    lam_limit: float | None = None
-    """OYMB's floor or cap on lambda."""
-    variants: tuple[str, ...] = VARIANTS
-    """Which variants to train: ``her`` (uniform sampling) and/or ``oymb``."""
-    her_strategy: str = "final"
-    """HER relabelling: ``final`` (the paper) or ``future``."""
-    her_k: int = 4
-    """Relabelled goals per step for the ``future`` strategy."""
-    capacity: int | None = None
-    """Memory slots per agent; default holds the whole run (docs/design.md, "DQN settings")."""
-    batch_size: int | None = None
+    variants: tuple[str, ...] = setting(DEFAULT_VARIANTS, "names", tuple(VARIANTS))
+    """Which variants to train, all in lockstep on the same seeds."""
+    lam: float | None = setting(None, "number")
+    """OYMB's initial lambda, in [0, 1]."""
+    delta: float | None = setting(None, "number")
+    """OYMB's per-episode factor on lambda, > 0."""
+    lam_limit: float | None = setting(None, "number")
+    """OYMB's floor (delta < 1) or cap (delta > 1) on lambda."""
+    per_alpha: float = setting(0.6, "number")
+    """PER's priority exponent: priorities are (|TD error| + eps)^alpha."""
+    per_beta: float = setting(0.4, "number")
+    """PER's importance-sampling exponent at the first episode, annealed linearly to 1."""
+    per_eps: float = setting(1e-6, "number")
+    """PER's constant added to |TD error|, > 0."""
+    her_strategy: str = setting("final", "choice", STRATEGIES)
+    """HER relabelling: final (the paper) or future."""
+    her_k: int = setting(4, "positive")
+    """Relabelled goals per step for the future strategy."""
+    her_success: str = setting("equal", "choice", HER_SUCCESS)
+    """Which relabelled tuples succeed: equal (achieved goal == g', the paper's box) or task
+    (the task's own success test on g', as Stable-Baselines3 does)."""
+    capacity: int | None = setting(None, "positive")
+    """Memory slots per agent; default holds the whole run."""
+    batch_size: int | None = setting(None, "positive")
     """Minibatch size; default from the task's DQN settings."""
-    epsilon_horizon: float = 1.0
-    """Fraction of the run's episodes over which epsilon anneals to its end value."""
-    first_run: int = 0
-    """Index of the job's first run: the job trains runs first_run .. first_run + runs - 1."""
+    epsilon_horizon: float = setting(1.0, "number")
+    """Fraction of the episodes over which epsilon anneals to its end value, in (0, 1]."""
+    first_run: int = setting(0, "count", study=False)
+    """Index of the job's first run: trains runs first_run .. first_run + runs - 1 (a study
+    splits a cell's runs into jobs itself)."""
 
-    def resolve(self) -> TrainConfig:
+    def resolve(self) -> ResolvedConfig:
         """This config with every default filled in from the task table, validated."""
         task = get_task(self.task)
         episodes = self.episodes if self.episodes is not None else task.episodes
-        resolved = TrainConfig(
-            task=self.task,
-            runs=self.runs if self.runs is not None else task.runs,
-            episodes=episodes,
-            seed=self.seed,
-            lam=self.lam if self.lam is not None else task.lam,
-            delta=self.delta if self.delta is not None else task.delta,
-            lam_limit=self.lam_limit if self.lam_limit is not None else task.lam_limit,
-            variants=tuple(self.variants),
-            her_strategy=self.her_strategy,
-            her_k=self.her_k,
-            capacity=(
-                self.capacity if self.capacity is not None
-                else self.copies * episodes * task.episode_length
-            ),
-            batch_size=self.batch_size if self.batch_size is not None else task.dqn.batch_size,
-            epsilon_horizon=self.epsilon_horizon,
-            first_run=self.first_run,
-        )
-        resolved.validate()
-        return resolved
+        filled = asdict(self) | {
+            "runs": self.runs if self.runs is not None else task.runs,
+            "episodes": episodes,
+            "lam": self.lam if self.lam is not None else task.lam,
+            "delta": self.delta if self.delta is not None else task.delta,
+            "lam_limit": self.lam_limit if self.lam_limit is not None else task.lam_limit,
+            "variants": tuple(self.variants),
+            "batch_size": self.batch_size if self.batch_size is not None else task.dqn.batch_size,
+        }
+        if self.capacity is None:
+            filled["capacity"] = copies(self.her_strategy, self.her_k) * episodes * task.episode_length
+        return ResolvedConfig(**filled)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def copies(her_strategy: str, her_k: int) -> int:
+    """Tuples stored per environment step: the real one and its relabelled copies."""
+    return 1 + (her_k if her_strategy == "future" else 1)
+
+
+@dataclass(frozen=True)
+class ResolvedConfig(TrainConfig):
+    """A ``TrainConfig`` with every value filled in and validated (at construction, so a
+    ``dataclasses.replace`` of it is validated too); ``spec`` is its task's row of the table."""
+
+    def __post_init__(self):
+        self.validate()
+        object.__setattr__(self, "spec", get_task(self.task))
+
+    spec: Task = field(init=False, repr=False, compare=False, metadata={"kind": None})
+
+    def resolve(self) -> ResolvedConfig:
+        return self
+
+    def to_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "spec"}
 
     @property
     def copies(self) -> int:
-        """Tuples stored per environment step: the real one and its relabelled copies."""
-        return 1 + (self.her_k if self.her_strategy == "future" else 1)
+        return copies(self.her_strategy, self.her_k)
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first bad value and what is accepted."""
+        task = get_task(self.task)
         for name in ("runs", "episodes", "capacity", "batch_size", "her_k"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
@@ -94,23 +133,33 @@ class TrainConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 0:
                 raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
-        if not self.variants or any(v not in VARIANTS for v in self.variants):
-            raise ValueError(f"variants must be drawn from {VARIANTS}, got {self.variants!r}")
+        if not isinstance(self.variants, tuple) or not self.variants:
+            raise ValueError(f"variants must be a non-empty list of {tuple(VARIANTS)}, got {self.variants!r}")
+        for name in self.variants:
+            if name not in VARIANTS:
+                raise ValueError(f"variants must be drawn from {tuple(VARIANTS)}, got {name!r}")
         if len(set(self.variants)) != len(self.variants):
             raise ValueError(f"variants must not repeat, got {self.variants!r}")
-        if self.her_strategy not in STRATEGIES:
-            raise ValueError(f"her_strategy must be one of {STRATEGIES}, got {self.her_strategy!r}")
-        for name in ("lam", "delta", "lam_limit", "epsilon_horizon"):
+        for name, accepted in (("her_strategy", STRATEGIES), ("her_success", HER_SUCCESS)):
+            if getattr(self, name) not in accepted:
+                raise ValueError(f"{name} must be one of {accepted}, got {getattr(self, name)!r}")
+        for name in ("lam", "delta", "lam_limit", "epsilon_horizon", "per_alpha", "per_beta", "per_eps"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
                 raise ValueError(f"{name} must be a finite number, got {value!r}")
+        if self.per_alpha < 0:
+            raise ValueError(f"per_alpha must be >= 0, got {self.per_alpha!r}")
+        if not 0.0 <= self.per_beta <= 1.0:
+            raise ValueError(f"per_beta must lie in [0, 1], got {self.per_beta!r}")
+        if self.per_eps <= 0:
+            raise ValueError(f"per_eps must be > 0, got {self.per_eps!r}")
         self.schedule()
         self.epsilon_schedule()
         if self.batch_size > self.capacity:
             raise ValueError(
                 f"batch_size {self.batch_size} is larger than the memory capacity {self.capacity}"
             )
-        need = self.copies * get_task(self.task).episode_length
+        need = copies(self.her_strategy, self.her_k) * task.episode_length
         if self.capacity < need:
             raise ValueError(f"capacity {self.capacity} is too small; need at least {need}")
 
@@ -125,5 +174,47 @@ class TrainConfig:
         dqn = get_task(self.task).dqn
         return EpsilonSchedule(dqn.epsilon_start, dqn.epsilon_end, self.episodes, self.epsilon_horizon)
 
-    def to_dict(self) -> dict:
-        return asdict(self)
+    def for_variant(self, variant: str) -> ResolvedConfig:
+        """``variant``'s part of this job, with the sampler settings it does not read at their
+        defaults (so jobs that differ only in those give it the same runs)."""
+        depends = get_variant(variant).settings
+        defaults = TrainConfig(self.task).resolve()
+        ignored = {name: getattr(defaults, name) for name in SAMPLER_SETTINGS if name not in depends}
+        return replace_config(self, variants=(variant,), **ignored)
+
+
+def replace_config(config: ResolvedConfig, **changes) -> ResolvedConfig:
+    """``config`` with ``changes``, validated."""
+    return ResolvedConfig(**{**config.to_dict(), **changes})
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One setting as the command line and a study file see it."""
+
+    name: str
+    kind: str
+    choices: tuple | None
+    default: object
+    help: str
+    study: bool
+
+    @property
+    def flag(self) -> str:
+        return "--" + self.name.replace("_", "-")
+
+
+@cache
+def settings() -> tuple[Setting, ...]:
+    """Every ``TrainConfig`` field with its kind, choices, default and docstring."""
+    tree = ast.parse(inspect.getsource(TrainConfig))
+    body = tree.body[0].body
+    docs = {}
+    for node, after in zip(body, body[1:]):
+        if isinstance(node, ast.AnnAssign) and isinstance(after, ast.Expr):
+            docs[node.target.id] = " ".join(str(after.value.value).split())
+    return tuple(
+        Setting(f.name, f.metadata["kind"], f.metadata["choices"], f.default, docs[f.name],
+                f.metadata["study"])
+        for f in fields(TrainConfig)
+    )

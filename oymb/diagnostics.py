@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from contextlib import closing
 
 import numpy as np
@@ -18,8 +19,8 @@ def composition_trace(
     config: TrainConfig, schedule: Schedule, draws: int, seed: int = 0
 ) -> pd.DataFrame:
     """Train ``config`` with OYMB on ``schedule``; after each agent's episode, draw ``draws``
-    minibatches from its memory with its own sampler (OYMB at the episode's lambda, or
-    uniform for HER) and record the mean, min and max share of non-zero rewards, with the
+    minibatches from its memory by the OYMB box at the episode's lambda (uniform for a variant
+    without one, as HER) and record the mean, min and max share of non-zero rewards, with the
     sizes of its real-goal and HER pools.
 
     The diagnostic draws use their own random stream, so training is as without them.
@@ -32,7 +33,7 @@ def composition_trace(
     def after_step(finished: list[dict]) -> None:
         for row in finished:
             a = trainer.agents.index((row["variant"], row["run"]))
-            lam = 0.0 if row["variant"] == "her" else row["lam"]
+            lam = 0.0 if math.isnan(row["lam"]) else row["lam"]  # no lambda: uniform
             picked = draw(
                 trainer.memory, np.full(draws, lam), rng.random((draws, batch)), np.full(draws, a)
             ).indices

@@ -1,4 +1,4 @@
-"""A stack of independent DQN agents trained as one batch (paper section 5.2;
+"""A stack of independent DQN agents trained as one batch (paper section 4.2;
 docs/design.md, "DQN settings" and "Lockstep training").
 
 Agent ``a``'s parameters are slice ``a`` of every tensor; forward passes use batched matrix
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from contextlib import contextmanager
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -128,6 +129,15 @@ class FusedAdam:
         self.steps.copy_(state["steps"])
 
 
+class Update(NamedTuple):
+    """What one update computed, before its Adam step."""
+
+    loss: np.ndarray
+    """Each agent's loss: the (importance-weighted) mean of its squared TD errors."""
+    errors: np.ndarray
+    """Each tuple's TD error, (agents, batch)."""
+
+
 class DQNStack:
     """``n`` DQNs with dense ReLU layers, their target networks and one Adam over all of them.
 
@@ -219,15 +229,16 @@ class DQNStack:
         return self._layers(self.params, self._scaled(inputs))[1].numpy()
 
     @denormals_flushed()
-    def update(self, batch: Transitions, agents: np.ndarray) -> np.ndarray:
+    def update(self, batch: Transitions, agents: np.ndarray, weights: np.ndarray | None = None) -> Update:
         """One Adam step on the TD loss of ``agents`` (distinct, ascending; ``batch`` holds their
-        rows, in order).
+        rows, in order), each tuple's squared error weighted by ``weights`` (agents, batch;
+        None: all 1, the plain mean).
 
         Only these agents' networks are computed, so a finished agent costs nothing; the
-        others get a zero gradient. The gradient of the mean-squared TD error is written out
-        by hand (dense layers), several times cheaper than autograd at this size. Denormal
-        floats are flushed to zero during the update. Returns each agent's mean-squared TD
-        error (before the step).
+        others get a zero gradient. The gradient of the loss is written out by hand (dense
+        layers), several times cheaper than autograd at this size. Denormal floats are flushed
+        to zero during the update. Returns each agent's loss and each tuple's TD error (before
+        the step).
         """
         k, batch_size = batch.action.shape
         every = k == self.n_agents
@@ -240,7 +251,7 @@ class DQNStack:
         ]
         outs = [self._buffer(f"out{i}", (2 * k, batch_size, w.shape[-1])) for i, w in enumerate(both[::2])]
         inputs, q = self._layers(both, self._scaled(self._stack_inputs(batch)), outs)
-        error, grad_out = self._td_error(q.numpy(), batch)
+        error, grad_out = self._td_error(q.numpy(), batch, weights)
         if not every:
             self.grad_flat.zero_()
         online = slice(ONLINE * k, (ONLINE + 1) * k)
@@ -258,11 +269,14 @@ class DQNStack:
                 grad_out = torch.bmm(grad_out, both[w][online].transpose(1, 2), out=grad_in)
                 grad_out = RELU_BACKWARD.grad_input(grad_out, layer_in, 0, grad_input=grad_in)
         self.optimizer.step()
-        return np.einsum("ij,ij->i", error, error) / batch_size
+        weighted = error if weights is None else weights * error
+        return Update(np.einsum("ij,ij->i", weighted, error) / batch_size, error)
 
-    def _td_error(self, q: np.ndarray, batch: Transitions) -> tuple[np.ndarray, torch.Tensor]:
+    def _td_error(self, q: np.ndarray, batch: Transitions, weights: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, torch.Tensor]:
         """TD errors Q(s, a) - (r + gamma (1 - terminated) max_a' Q_target(s', a')), (agents,
-        batch), and the mean squared error's gradient with respect to the online Q-values.
+        batch), and the gradient of the loss, mean(w * error^2), with respect to the online
+        Q-values.
 
         ``q`` holds the target network's Q-values of ``s'`` and the online ones of ``s``, in the
         blocks' row order (``TARGET``, ``ONLINE``). Written
@@ -278,7 +292,8 @@ class DQNStack:
         chosen = np.arange(k * batch_size) * self.n_actions + batch.action.reshape(-1)
         error = np.take(online.reshape(-1), chosen).reshape(k, batch_size) - td_target
         grad_out = np.zeros(online.shape, np.float32)
-        grad_out.reshape(-1)[chosen] = (error * np.float32(2.0 / batch_size)).reshape(-1)
+        scaled = error if weights is None else weights * error
+        grad_out.reshape(-1)[chosen] = (scaled * np.float32(2.0 / batch_size)).reshape(-1)
         return error, torch.from_numpy(grad_out)
 
     def _stack_inputs(self, batch: Transitions) -> np.ndarray:

@@ -14,30 +14,40 @@ COLUMNS = [
 STEP_MEANS = ("loss", "nonzero_fraction", "real_fraction", "her_fraction")
 """Per-step quantities summed over an episode and reported as its mean."""
 
+PRIORITISED_COLUMNS = ["weight", "beta"]
+"""Added to the results of a job with a prioritised variant: the episode's mean importance
+weight and its beta (NaN in the other variants' rows)."""
+
 
 class EpisodeRecord:
     """Per agent: episodes finished, real-goal successes, the running episode's step sums,
     and a row for every finished episode."""
 
-    def __init__(self, task: str, agents: list[tuple[str, int]]):
+    def __init__(self, task: str, agents: list[tuple[str, int]], prioritised: list[bool] | None = None):
+        """``prioritised``: which agents' draws carry importance weights (default: none); with
+        any, the rows gain ``PRIORITISED_COLUMNS``."""
         n = len(agents)
         self.task, self.agents = task, agents
+        self.prioritised = np.zeros(n, bool) if prioritised is None else np.asarray(prioritised, bool)
+        self.columns = COLUMNS + (PRIORITISED_COLUMNS if self.prioritised.any() else [])
+        self.step_means = list(STEP_MEANS) + (["weight"] if self.prioritised.any() else [])
         self.episode = np.zeros(n, np.int64)
         """Episodes each agent has finished (the index of its running episode)."""
         self.successes = np.zeros(n, np.int64)
         self.steps = np.zeros(n, np.int64)
         """Steps of each agent's running episode."""
-        self.sums = np.zeros((n, len(STEP_MEANS)))
-        """Each agent's running sums of ``STEP_MEANS``."""
+        self.sums = np.zeros((n, len(self.step_means)))
+        """Each agent's running sums of ``step_means``."""
         self.rows: list[dict] = []
 
     def add_step(self, agents: slice | np.ndarray, per_step: np.ndarray) -> None:
-        """One step of ``agents``: ``per_step`` holds their ``STEP_MEANS``, one row each."""
+        """One step of ``agents``: ``per_step`` holds their ``step_means``, one row each."""
         self.steps[agents] += 1
         self.sums[agents] += per_step
 
-    def finish(self, a: int, success: bool, epsilon: float, lam: float) -> dict:
-        """Close agent ``a``'s running episode, played at ``epsilon`` and ``lam``; its row."""
+    def finish(self, a: int, success: bool, epsilon: float, facts: dict) -> dict:
+        """Close agent ``a``'s running episode, played at ``epsilon``; ``facts`` are its
+        sampler's (``lam``, and ``beta`` if prioritised). Returns its row."""
         variant, run = self.agents[a]
         steps, means = int(self.steps[a]), self.sums[a] / self.steps[a]
         self.successes[a] += int(success)
@@ -50,9 +60,13 @@ class EpisodeRecord:
             "success": int(success),
             "cumulative_successes": int(self.successes[a]),
             "epsilon": epsilon,
-            "lam": lam,
-            **{name: float(m) for name, m in zip(STEP_MEANS, means)},
+            "lam": facts["lam"],
+            **{name: float(m) for name, m in zip(self.step_means, means)},
         }
+        if len(self.columns) > len(COLUMNS):
+            row["beta"] = facts.get("beta", float("nan"))
+            if not self.prioritised[a]:
+                row["weight"] = float("nan")
         self.rows.append(row)
         self.episode[a] += 1
         self.steps[a], self.sums[a] = 0, 0.0
@@ -60,18 +74,18 @@ class EpisodeRecord:
 
     def frame(self) -> pd.DataFrame:
         """One row per (variant, run, episode) finished so far, in that order."""
-        frame = pd.DataFrame(self.rows, columns=COLUMNS)
+        frame = pd.DataFrame(self.rows, columns=self.columns)
         return frame.sort_values(["variant", "run", "episode"], kind="stable").reset_index(drop=True)
 
     def state_dict(self) -> dict:
         return {
             "episode": self.episode.copy(), "successes": self.successes.copy(),
             "steps": self.steps.copy(), "sums": self.sums.copy(),
-            "rows": {c: np.array([r[c] for r in self.rows]) for c in COLUMNS},
+            "rows": {c: np.array([r[c] for r in self.rows]) for c in self.columns},
         }
 
     def load_state_dict(self, state: dict) -> None:
         self.episode[:], self.successes[:] = state["episode"], state["successes"]
         self.steps[:], self.sums[:] = state["steps"], state["sums"]
-        columns = {c: state["rows"][c].tolist() for c in COLUMNS}
-        self.rows = [dict(zip(COLUMNS, values)) for values in zip(*columns.values())]
+        columns = {c: state["rows"][c].tolist() for c in self.columns}
+        self.rows = [dict(zip(self.columns, values)) for values in zip(*columns.values())]

@@ -73,7 +73,8 @@ class SumTrees:
         start = self.leaves
         while start > 1:
             half = start // 2
-            self.tree[:, half:start] = self.tree[:, start : 2 * start : 2] + self.tree[:, start + 1 : 2 * start : 2]
+            children = self.tree[:, start : 2 * start]
+            self.tree[:, half:start] = children[:, 0::2] + children[:, 1::2]
             start = half
 
 
@@ -91,7 +92,7 @@ class PrioritisedSampler(Sampler):
         self.max_priority = np.ones(n)
         """Each agent's largest priority so far: new tuples enter at it."""
         self.seen = np.zeros(n, np.int64)
-        """Each agent's memory position when its tree last took in new slots."""
+        """How many tuples each agent's memory had written when its tree last took in new ones."""
         self.filled = np.zeros(n, np.int64)
         """Slots of each agent's tree that hold a tuple."""
         self.episode = np.zeros(n, np.int64)
@@ -102,17 +103,18 @@ class PrioritisedSampler(Sampler):
         return self.beta0 + (1.0 - self.beta0) * progress
 
     def _admit(self, memory: HerReplayMemory, agents: np.ndarray, rows) -> None:
-        """Give the slots written since the last draw the agent's largest priority."""
-        pos = memory.pos[agents]
-        counts = (pos - self.seen[rows]) % memory.capacity
+        """Give the slots written since the last draw the agent's largest priority (a slot
+        overwritten by the ring loses its old priority with its old tuple)."""
+        added = memory.added[agents]
+        counts = np.minimum(added - self.seen[rows], memory.capacity)
         total = int(counts.sum())
         if total:
             local = np.arange(len(self.agents))[rows]
             owner = np.repeat(local, counts)
             offset = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
-            slots = (np.repeat(self.seen[rows], counts) + offset) % memory.capacity
+            slots = (np.repeat(added - counts, counts) + offset) % memory.capacity
             self.trees.set(owner, slots, self.max_priority[owner])
-        self.seen[rows] = pos
+        self.seen[rows] = added
         self.filled[rows] = memory.size[agents]
 
     def _prioritised(self, memory, uniforms, agents, rows, part: np.ndarray | None = None):
@@ -139,11 +141,11 @@ class PrioritisedSampler(Sampler):
         return Draw(slots, nothing, nothing, np.full(len(agents), uniforms.shape[1]),
                     weights.astype(np.float32))
 
-    def learned(self, agents, draw, td_errors):
+    def learned(self, agents, indices, td_errors):
         rows = self.local(agents)
-        local = np.repeat(np.arange(len(self.agents))[rows], draw.indices.shape[1])
+        local = np.repeat(np.arange(len(self.agents))[rows], indices.shape[1])
         priorities = (np.abs(td_errors.astype(np.float64)) + self.eps) ** self.alpha
-        self.trees.set(local, draw.indices.reshape(-1), priorities.reshape(-1))
+        self.trees.set(local, indices.reshape(-1), priorities.reshape(-1))
         np.maximum.at(self.max_priority, local, priorities.reshape(-1))
 
     def end_episode(self, agent, episodes_done):

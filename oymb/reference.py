@@ -1,10 +1,12 @@
-"""The paper's algorithm for one agent, written plainly: DQN + HER, sampled by OYMB or uniformly.
+"""The paper's algorithm for one agent, written plainly: DQN + HER, its minibatches drawn
+uniformly, by the OYMB box, by prioritised replay, or by the box with the rest prioritised.
 
 Read this first (docs/design.md says why each choice). It is one loop in the manner of
 CleanRL's ``dqn.py``: an ``nn.Module``, ``torch.optim.Adam`` and autograd, on the project's own
-memory (``HerReplayMemory``) and sampler (``draw``, the OYMB box). ``oymb.trainer`` computes
-the same thing for many agents at once, with speed-ups; ``tests/test_reference.py`` trains both
-from one seed and checks that actions, losses and weights agree.
+memory (``HerReplayMemory``) and box (``draw``), with prioritised replay kept in a plain array
+(``Priorities``). ``oymb.trainer`` computes the same thing for many agents at once, with
+speed-ups; ``tests/test_reference.py`` trains both from one seed and checks that actions,
+losses and weights agree.
 """
 
 from __future__ import annotations
@@ -20,10 +22,11 @@ from torch import nn
 from oymb.buffer import HerReplayMemory
 from oymb.config import TrainConfig, agent_seed
 from oymb.dqn_stack import init_layers
-from oymb.episodes import COLUMNS, STEP_MEANS
+from oymb.episodes import COLUMNS, PRIORITISED_COLUMNS, STEP_MEANS
 from oymb.sampler import draw
 from oymb.schedules import Schedule
-from oymb.tasks import get_task, make_goal_env
+from oymb.tasks import make_goal_env
+from oymb.variants import get_variant
 
 
 class QNetwork(nn.Module):
@@ -49,6 +52,38 @@ class QNetwork(nn.Module):
         return self.layers[-1](x)
 
 
+class Priorities:
+    """Prioritised replay's priorities over one agent's memory slots, as a plain array
+    (Schaul et al. 2016, proportional; the trainer keeps the same numbers in sum trees)."""
+
+    def __init__(self, capacity: int, alpha: float, eps: float):
+        self.p = np.zeros(capacity)
+        self.alpha, self.eps = alpha, eps
+        self.largest = 1.0  # new tuples enter at the largest priority so far
+        self.seen = 0  # tuples the memory had written when new slots were last taken in
+
+    def admit(self, memory: HerReplayMemory) -> None:
+        """Give every slot written since the last call the largest priority."""
+        added = int(memory.added[0])
+        new = min(added - self.seen, memory.capacity)
+        self.p[(added - new + np.arange(new)) % memory.capacity] = self.largest
+        self.seen = added
+
+    def draw(self, u: np.ndarray, size: int, beta: float, part: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Slot i with probability p_i / sum p for each uniform; weights (N P(i))^-beta over
+        the positions ``part``, divided by their largest (1 elsewhere)."""
+        cumulative = np.cumsum(self.p[:size])
+        slots = np.minimum(np.searchsorted(cumulative, u * cumulative[-1], side="right"), size - 1)
+        weights = (size * self.p[slots] / cumulative[-1]) ** -beta
+        weights = np.where(part, weights, 0.0)
+        weights = np.where(part, weights / weights.max() if part.any() else 1.0, 1.0)
+        return slots, weights
+
+    def update(self, slots: np.ndarray, td_errors: np.ndarray) -> None:
+        self.p[slots] = (np.abs(td_errors.astype(np.float64)) + self.eps) ** self.alpha
+        self.largest = max(self.largest, float(self.p[slots].max()))
+
+
 class ReferenceRun(NamedTuple):
     frame: pd.DataFrame
     """One row per episode, the lockstep trainer's columns."""
@@ -61,9 +96,11 @@ class ReferenceRun(NamedTuple):
 
 def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
                     schedule: Schedule | None = None) -> ReferenceRun:
-    """Train run ``run`` of ``config`` under ``variant`` (``oymb`` or ``her``) alone."""
+    """Train run ``run`` of ``config`` under ``variant`` (a name in ``oymb.variants``) alone."""
     config = config.resolve()
-    task = get_task(config.task)
+    task = config.spec
+    uses_box = "lam" in get_variant(variant).settings  # OYMB's guaranteed share
+    prioritised = get_variant(variant).prioritised
     seed = agent_seed(config.seed, run)
     env = make_goal_env(config.task)
     spaces = env.observation_space
@@ -74,19 +111,21 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
     target_network = copy.deepcopy(q_network)
     optimizer = torch.optim.Adam(q_network.parameters(), lr=task.dqn.learning_rate)
     memory = HerReplayMemory(env, 1, config.capacity, task.episode_length, config.her_strategy,
-                             config.her_k)
+                             config.her_k, config.her_success)
+    priorities = Priorities(config.capacity, config.per_alpha, config.per_eps)
     rng = np.random.default_rng(seed)  # the agent's own stream: actions, minibatches, HER
     epsilon = config.epsilon_schedule()
     schedule = schedule or config.schedule()
-    lam = schedule.initial() if variant == "oymb" else 0.0  # lambda 0: vanilla HER (uniform)
+    lam = schedule.initial() if uses_box else 0.0  # lambda 0: vanilla HER (uniform)
     B, gamma = config.batch_size, task.dqn.gamma
     rows, actions, losses, successes = [], [], [], 0
 
     for episode in range(config.episodes):
+        beta = config.per_beta + (1 - config.per_beta) * min(1.0, episode / max(1, config.episodes - 1))
         obs, _ = env.reset(seed=seed if episode == 0 else None)
         memory.start_episode(0, obs["achieved_goal"])
         goal = obs["desired_goal"]
-        sums, steps = np.zeros(4), 0
+        sums, steps = np.zeros(5), 0
         while True:
             u = rng.random(2 + B)  # explore?, the random action, the minibatch's uniforms
             if u[0] < epsilon(episode):
@@ -100,23 +139,36 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
                        np.array([reward], np.float32), next_obs["observation"][None],
                        np.array([terminated], np.float32), next_obs["achieved_goal"][None])
 
-            # one Adam step on a minibatch: the OYMB box at lambda, the rest uniform
+            # one Adam step on a minibatch: the OYMB box at lambda, the rest uniform or prioritised
             drawn = draw(memory, np.array([lam]), u[None, 2:])
-            batch = memory.gather(drawn.indices)
+            indices, weights = drawn.indices[0], np.ones(B)
+            if prioritised:
+                priorities.admit(memory)
+                rest = np.arange(B) >= drawn.n_real[0] + drawn.n_her[0]
+                slots, weights = priorities.draw(u[2:], int(memory.size[0]), beta, rest)
+                indices = np.where(rest, slots, indices)
+            batch = memory.gather(indices[None])
             s = torch.from_numpy(np.concatenate([batch.obs[0], batch.goal[0]], axis=1))
             s_next = torch.from_numpy(np.concatenate([batch.next_obs[0], batch.goal[0]], axis=1))
             reward_b, done_b = torch.from_numpy(batch.reward[0]), torch.from_numpy(batch.terminated[0])
             with torch.no_grad():  # bootstrap through truncation, not through termination
                 td_target = reward_b + gamma * (1 - done_b) * target_network(s_next).max(dim=1).values
             q_taken = q_network(s).gather(1, torch.from_numpy(batch.action[0])[:, None]).squeeze(1)
-            loss = nn.functional.mse_loss(q_taken, td_target)
+            if prioritised:  # importance-weighted squared TD errors
+                w = torch.from_numpy(weights.astype(np.float32))
+                loss = (w * (q_taken - td_target) ** 2).mean()
+            else:
+                loss = nn.functional.mse_loss(q_taken, td_target)
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
+            if prioritised:
+                priorities.update(indices, (q_taken - td_target).detach().numpy())
 
             actions.append(action)
             losses.append(loss.item())
-            sums += (loss.item(), (batch.reward[0] > 0).mean(), drawn.n_real[0] / B, drawn.n_her[0] / B)
+            sums += (loss.item(), (batch.reward[0] > 0).mean(), drawn.n_real[0] / B, drawn.n_her[0] / B,
+                     weights.astype(np.float32).mean())
             steps += 1
             obs = next_obs
             if terminated or truncated:
@@ -128,10 +180,11 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
         rows.append({
             "task": config.task, "variant": variant, "run": run, "episode": episode, "steps": steps,
             "success": int(reward == 1.0), "cumulative_successes": successes,
-            "epsilon": float(epsilon(episode)), "lam": lam if variant == "oymb" else float("nan"),
-            **dict(zip(STEP_MEANS, sums / steps)),
+            "epsilon": float(epsilon(episode)), "lam": lam if uses_box else float("nan"),
+            **dict(zip(STEP_MEANS, sums[:4] / steps)), "weight": sums[4] / steps, "beta": beta,
         })
-        if variant == "oymb":
+        if uses_box:
             lam = float(schedule.next(np.array([lam]), np.array([episode + 1]))[0])
     env.close()
-    return ReferenceRun(pd.DataFrame(rows, columns=COLUMNS), q_network, actions, losses)
+    columns = COLUMNS + (PRIORITISED_COLUMNS if prioritised else [])
+    return ReferenceRun(pd.DataFrame(rows, columns=columns), q_network, actions, losses)

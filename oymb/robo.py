@@ -1,5 +1,6 @@
-"""Robo: the paper's 10x10 maze with a noisy forward LIDAR (paper section 5.1;
-docs/design.md, "Robo").
+"""Robo: a 10x10 maze with a noisy forward LIDAR (paper section 4.1 and Table 1; the layout,
+start and goals are this project's, since the paper's maze figure is missing; docs/design.md,
+"Robo").
 
 The maze, start, goals and LIDAR table below are the single source of these facts: the
 environment, its tests and the figures all read them.

@@ -104,8 +104,9 @@ class Sampler:
         ``uniforms`` in [0, 1), shape (len(agents), batch)."""
         raise NotImplementedError
 
-    def learned(self, agents: np.ndarray, draw: Draw, td_errors: np.ndarray) -> None:
-        """After the update on ``draw``: each drawn tuple's TD error (agents, batch)."""
+    def learned(self, agents: np.ndarray, indices: np.ndarray, td_errors: np.ndarray) -> None:
+        """After the update on the slots ``indices`` drawn for ``agents``: each tuple's TD
+        error (agents, batch)."""
 
     def end_episode(self, agent: int, episodes_done: int) -> None:
         """``agent`` has finished ``episodes_done`` episodes."""

@@ -23,21 +23,20 @@ import resource
 import socket
 import time
 import tomllib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
 from tqdm.auto import tqdm
 
-from oymb.config import TrainConfig
+from oymb.config import ResolvedConfig, TrainConfig, replace_config, settings
 from oymb.lock import FolderLock
 from oymb.provenance import code_fingerprint, provenance
 from oymb.result_files import csv_bytes, read_verified_csv, write_json, write_result
-from oymb.tasks import get_task
 
-CELL_KEYS = {"task", "variants", "runs", "episodes", "seed", "lam", "delta", "lam_limit",
-             "her_strategy", "her_k", "epsilon_horizon"}
-"""What a cell may set; everything else takes the task table's value."""
+CELL_KEYS = {s.name for s in settings() if s.study}
+"""What a cell may set (every ``TrainConfig`` setting but ``first_run``); everything else takes
+the task table's value."""
 CELL_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 LOCAL_ONLY = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
 """Environment for an embedded Ray instance: with it Ray binds 127.0.0.1, not the network."""
@@ -60,14 +59,10 @@ class Cell:
         return [arm_config(self.config, variant) for variant in self.config.variants]
 
 
-def arm_config(config: TrainConfig, variant: str) -> TrainConfig:
+def arm_config(config: ResolvedConfig, variant: str) -> ResolvedConfig:
     """``variant``'s part of ``config``, from run 0, with the settings it ignores at their defaults
     (HER samples uniformly, so its runs do not depend on lambda's schedule)."""
-    arm = replace(config, variants=(variant,), first_run=0)
-    if variant == "her":
-        task = get_task(config.task)
-        arm = replace(arm, lam=task.lam, delta=task.delta, lam_limit=task.lam_limit)
-    return arm
+    return replace_config(config.for_variant(variant), first_run=0)
 
 
 def arm_name(arm: TrainConfig) -> str:
@@ -89,7 +84,7 @@ class Job:
     @property
     def cost(self) -> int:
         """The most agent-steps the job can take (every episode to its time limit)."""
-        return self.config.runs * self.config.episodes * get_task(self.config.task).episode_length
+        return self.config.runs * self.config.episodes * self.config.spec.episode_length
 
 
 def load_study(path: Path | str) -> list[Cell]:
@@ -101,11 +96,13 @@ def load_study(path: Path | str) -> list[Cell]:
         raise StudyError(f"cannot read study file {path}: {e.strerror}") from None
     except tomllib.TOMLDecodeError as e:
         raise StudyError(f"{path} is not valid TOML: {e}") from None
-    unknown = set(data) - {"cells"}
+    unknown = set(data) - {"cells", "defaults"}
     if unknown:
-        raise StudyError(
-            f"{path}: unknown top-level key {sorted(unknown)[0]!r}; expected [cells.NAME] tables"
-        )
+        raise StudyError(f"{path}: unknown top-level key {sorted(unknown)[0]!r}; "
+                         "expected [cells.NAME] tables and an optional [defaults] table")
+    defaults = data.get("defaults", {})
+    if not isinstance(defaults, dict):
+        raise StudyError(f"{path}: defaults must be a table of settings")
     cells = data.get("cells")
     if not isinstance(cells, dict) or not cells:
         raise StudyError(f"{path}: no cells; add at least one [cells.NAME] table")
@@ -116,18 +113,18 @@ def load_study(path: Path | str) -> list[Cell]:
             raise StudyError(f"{where}: a cell name may hold letters, digits, '.', '_' and '-' only")
         if not isinstance(spec, dict):
             raise StudyError(f"{where} must be a table of settings")
+        spec = {**defaults, **spec}
         bad = set(spec) - CELL_KEYS
         if bad:
             raise StudyError(f"{where}: unknown key {sorted(bad)[0]!r}; expected one of {sorted(CELL_KEYS)}")
         if "task" not in spec:
             raise StudyError(f"{where}: no task")
-        settings = {**spec}
-        if "variants" in settings:
-            if not isinstance(settings["variants"], list):
-                raise StudyError(f"{where}: variants must be a list, got {settings['variants']!r}")
-            settings["variants"] = tuple(settings["variants"])
+        if "variants" in spec:
+            if not isinstance(spec["variants"], list):
+                raise StudyError(f"{where}: variants must be a list, got {spec['variants']!r}")
+            spec["variants"] = tuple(spec["variants"])
         try:
-            config = TrainConfig(**settings).resolve()
+            config = TrainConfig(**spec).resolve()
         except (ValueError, TypeError) as e:
             raise StudyError(f"{where}: {e}") from None
         found.append(Cell(name, config))
@@ -137,7 +134,7 @@ def load_study(path: Path | str) -> list[Cell]:
 def split(arm: TrainConfig, runs: int, chunk_runs: int) -> list[Job]:
     """Runs 0 .. runs - 1 of ``arm`` in jobs of at most ``chunk_runs`` runs, each seeded as in the
     whole (so arms needing different numbers of runs share their first jobs)."""
-    return [Job(arm_name(arm), replace(arm, first_run=first, runs=min(chunk_runs, runs - first)))
+    return [Job(arm_name(arm), replace_config(arm, first_run=first, runs=min(chunk_runs, runs - first)))
             for first in range(0, runs, chunk_runs)]
 
 

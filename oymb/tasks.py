@@ -1,4 +1,4 @@
-"""The task table (paper Table 3; docs/design.md, "Tasks"): the one place each task's settings live."""
+"""The task table (paper Table 2; docs/design.md, "Tasks"): the one place each task's settings live."""
 
 from __future__ import annotations
 
@@ -44,17 +44,17 @@ class Task:
     wrapper: type[GoalEnv]
     """The goal-env wrapper that gives the task its goals and sparse reward."""
     episode_length: int
-    """Time limit in steps (paper section 5.2)."""
+    """Time limit in steps (paper section 4.2)."""
     episodes: int
     """Training episodes per run (paper)."""
     runs: int
     """Independent runs per variant (paper); run i has the same seed under both variants."""
     lam: float
-    """OYMB's initial share of non-zero-reward tuples per minibatch (paper Table 3)."""
+    """OYMB's initial share of non-zero-reward tuples per minibatch (paper Table 2)."""
     delta: float
-    """OYMB's multiplicative change of lambda after each episode (paper Table 3)."""
+    """OYMB's multiplicative change of lambda after each episode (paper Table 2)."""
     lam_limit: float
-    """OYMB's floor (delta < 1) or cap (delta > 1) on lambda (paper Table 3)."""
+    """OYMB's floor (delta < 1) or cap (delta > 1) on lambda (paper Table 2)."""
     dqn: DQNSettings = field(default_factory=DQNSettings)
 
 
@@ -76,7 +76,7 @@ TASKS: dict[str, Task] = {
 PAPER_TASKS: tuple[str, ...] = (
     "lunarlander", "mountaincar", "robo-easy", "robo-medium", "robo-hard",
 )
-"""The paper's five tasks (its Table 3); the other two are LunarLander under other success
+"""The paper's five tasks (its Table 2); the other two are LunarLander under other success
 definitions (docs/design.md, "Three LunarLander successes")."""
 
 ROBO_GOALS: dict[str, str] = {"oymb/RoboEasy-v0": "easy", "oymb/RoboMedium-v0": "medium",

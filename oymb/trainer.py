@@ -1,11 +1,11 @@
-"""Train every run of a task, under both variants, in one lockstep loop (docs/design.md,
+"""Train every run of a task, under each of its variants, in one lockstep loop (docs/design.md,
 "Lockstep training"; the same algorithm for one agent, written plainly: ``oymb.reference``).
 
 Agent ``a`` is one (variant, run) pair. At every lockstep step each unfinished agent acts in
-its own environment, stores the transition, draws a minibatch (uniform for ``her``, OYMB for
-``oymb``) and all agents take one batched Adam step. Each agent has its own episode
-boundaries, epsilon, lambda, target network and random stream, seeded from ``(seed, run)``
-only, so run ``i`` is paired across variants and no agent depends on another.
+its own environment, stores the transition, draws a minibatch with its variant's sampler
+(``oymb.variants``) and all agents take one batched Adam step. Each agent has its own episode
+boundaries, epsilon, sampler state, target network and random stream, seeded from ``(seed,
+run)`` only, so run ``i`` is paired across variants and no agent depends on another.
 """
 
 from __future__ import annotations
@@ -22,9 +22,10 @@ from oymb.dqn_stack import DQNStack
 from oymb.env_group import EnvGroup
 from oymb.episodes import EpisodeRecord
 from oymb.heap import HeapTrimmer
-from oymb.sampler import OYMBSampler
+from oymb.sampler import Draw, Sampler
 from oymb.schedules import Schedule
-from oymb.tasks import Task, get_task
+from oymb.tasks import Task
+from oymb.variants import get_variant
 
 
 class AgentStreams:
@@ -48,10 +49,56 @@ class AgentStreams:
             rng.bit_generator.state = saved
 
 
+class SamplerGroups:
+    """One sampler per variant of a job, each over that variant's agents: agents are numbered
+    variant by variant, ``runs`` each, so a variant's agents are one contiguous range."""
+
+    def __init__(self, config, runs: int, schedule: Schedule | None = None):
+        self.runs = runs
+        self.names = config.variants
+        self.groups: list[Sampler] = [
+            get_variant(name).sampler(config, np.arange(i * runs, (i + 1) * runs), schedule)
+            for i, name in enumerate(config.variants)
+        ]
+        self.prioritised = np.repeat([g.prioritised for g in self.groups], runs)
+
+    def of(self, agent: int) -> Sampler:
+        return self.groups[agent // self.runs]
+
+    def _split(self, agents: np.ndarray) -> list[tuple[Sampler, slice]]:
+        """Each sampler with the positions of its agents among ``agents`` (ascending)."""
+        bounds = np.searchsorted(agents, np.arange(len(self.groups) + 1) * self.runs)
+        return [(g, slice(lo, hi)) for g, lo, hi in zip(self.groups, bounds[:-1], bounds[1:]) if hi > lo]
+
+    def sample(self, memory, uniforms: np.ndarray, agents: np.ndarray) -> Draw:
+        """Each agent's minibatch from its own variant's sampler."""
+        parts = self._split(agents)
+        if len(parts) == 1:
+            return parts[0][0].sample(memory, uniforms, agents)
+        draws = [g.sample(memory, uniforms[at], agents[at]) for g, at in parts]
+        if all(d.weights is None for d in draws):
+            weights = None
+        else:
+            weights = np.concatenate([np.ones(d.indices.shape, np.float32) if d.weights is None
+                                      else d.weights for d in draws])
+        return Draw(*(np.concatenate(column) for column in zip(*(d[:4] for d in draws))), weights)
+
+    def learned(self, agents: np.ndarray, drawn: Draw, errors: np.ndarray) -> None:
+        for g, at in self._split(agents):
+            g.learned(agents[at], drawn.indices[at], errors[at])
+
+    def state_dict(self) -> dict:
+        return {name: g.state_dict() for name, g in zip(self.names, self.groups)}
+
+    def load_state_dict(self, state: dict) -> None:
+        for name, g in zip(self.names, self.groups):
+            g.load_state_dict(state[name])
+
+
 class LockstepTrainer:
     """All runs and variants of one task, trained together; see the module docstring."""
 
-    COMPONENTS = ("dqn", "memory", "sampler", "streams", "record", "envs")
+    COMPONENTS = ("dqn", "memory", "samplers", "streams", "record", "envs")
     """The parts whose ``state_dict`` makes up the trainer's."""
 
     def __init__(
@@ -63,7 +110,7 @@ class LockstepTrainer:
         """``schedule`` replaces the config's lambda schedule (e.g. Figure 1's manual one);
         ``run_seeds`` replaces the seeds derived from ``config.seed``, one per run."""
         self.config = config = config.resolve()
-        self.task: Task = get_task(config.task)
+        self.task: Task = config.spec
         runs = list(config.run_indices)
         self.agents = [(v, r) for v in config.variants for r in runs]
         n = len(self.agents)
@@ -74,7 +121,8 @@ class LockstepTrainer:
         obs_space = probe.observation_space["observation"]
         goal_space = probe.observation_space["desired_goal"]
         self.memory = HerReplayMemory(
-            probe, n, config.capacity, self.task.episode_length, config.her_strategy, config.her_k
+            probe, n, config.capacity, self.task.episode_length, config.her_strategy, config.her_k,
+            config.her_success,
         )
         dqn = self.task.dqn
         self.dqn = DQNStack(
@@ -88,10 +136,9 @@ class LockstepTrainer:
             np.concatenate([obs_space.high, goal_space.high]),
         )
         self.epsilon = config.epsilon_schedule()
-        self.is_oymb = np.array([v == "oymb" for v, _ in self.agents])
-        self.sampler = OYMBSampler(schedule or config.schedule(), self.is_oymb)
+        self.samplers = SamplerGroups(config, len(runs), schedule)
         self.streams = AgentStreams(seeds, 2 + config.batch_size)
-        self.record = EpisodeRecord(config.task, self.agents)
+        self.record = EpisodeRecord(config.task, self.agents, self.samplers.prioritised)
         self.guard = DivergenceGuard(config.task, self.agents)
         self.heap = HeapTrimmer()
         self.obs = np.zeros((n, obs_space.shape[0]), np.float32)
@@ -149,14 +196,16 @@ class LockstepTrainer:
             agents, self.obs[sel], self.goal[sel], actions, out.reward, out.obs,
             out.terminated.astype(np.float32), out.achieved,
         )
-        drawn = self.sampler.sample(self.memory, uniforms[:, 2:], agents)
+        drawn = self.samplers.sample(self.memory, uniforms[:, 2:], agents)
         batch = self.memory.gather(drawn.indices, agents)
-        loss = self.dqn.update(batch, agents)
+        loss, errors = self.dqn.update(batch, agents, drawn.weights)
         self.guard.check("loss", loss, agents, self.record.episode[agents])
-        self.record.add_step(sel, np.stack([
-            loss, (batch.reward > 0).mean(axis=1), drawn.n_real / batch_size,
-            drawn.n_her / batch_size,
-        ], axis=1))
+        self.samplers.learned(agents, drawn, errors)
+        per_step = [loss, (batch.reward > 0).mean(axis=1), drawn.n_real / batch_size,
+                    drawn.n_her / batch_size]
+        if drawn.weights is not None:
+            per_step.append(drawn.weights.mean(axis=1))
+        self.record.add_step(sel, np.stack(per_step, axis=1))
         self.obs[sel] = out.obs
         done = agents[ended]
         rows = [self._end_episode(a, success=r == 1.0) for a, r in zip(done, out.reward[ended])]
@@ -171,9 +220,9 @@ class LockstepTrainer:
     def _end_episode(self, a: int, success: bool) -> dict:
         self.memory.end_episode(a, self.streams.rngs[a])
         episode = self.record.episode[a]
-        lam = float(self.sampler.lam[a]) if self.is_oymb[a] else float("nan")
-        row = self.record.finish(a, success, float(self.epsilon(episode)), lam)
-        self.sampler.end_episode(a, int(self.record.episode[a]))
+        sampler = self.samplers.of(a)
+        row = self.record.finish(a, success, float(self.epsilon(episode)), sampler.facts(a))
+        sampler.end_episode(a, int(self.record.episode[a]))
         return row
 
     def run(self, after_step: Callable[[list[dict]], None] | None = None) -> pd.DataFrame:

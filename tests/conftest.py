@@ -3,7 +3,7 @@ import os
 import numpy as np
 import pytest
 
-from oymb.buffer import HerReplayMemory
+from oymb.buffer import HerReplayMemory  # noqa: F401 (make_memory's type)
 from oymb.study import LOCAL_ONLY
 from oymb.tasks import make_goal_env
 
@@ -15,10 +15,10 @@ def robo_env():
     return make_goal_env("robo-easy")
 
 
-def make_memory(env, n_agents=1, capacity=None, strategy="final", her_k=4) -> HerReplayMemory:
+def make_memory(env, n_agents=1, capacity=None, strategy="final", her_k=4, her_success="equal"):
     length = env.spec.max_episode_steps
     copies = 1 + (her_k if strategy == "future" else 1)
-    return HerReplayMemory(env, n_agents, capacity or copies * length, length, strategy, her_k)
+    return HerReplayMemory(env, n_agents, capacity or copies * length, length, strategy, her_k, her_success)
 
 
 def rows(n: int, reward: np.ndarray, obs_dim=2, goal_dim=2):

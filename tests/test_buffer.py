@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 
 from oymb import robo
 from oymb.buffer import HER, REAL
+from oymb.tasks import make_goal_env
 
 F, L, R = robo.FORWARD, robo.TURN_LEFT, robo.TURN_RIGHT
 
@@ -72,16 +73,42 @@ def test_future_strategy_stores_k_goals_per_step_from_the_future(robo_env):
     assert np.array_equal(memory.reward[0, n : 4 * n], recomputed)
 
 
-def test_mountaincar_rewards_are_recomputed_with_compute_reward():
-    from oymb.tasks import make_goal_env
-
+def test_mountaincar_rewards_under_the_task_rule_are_its_compute_reward():
     env = make_goal_env("mountaincar")
-    memory = make_memory(env)
+    memory = make_memory(env, her_success="task")
     last = play(env, memory, [2] * 40)
     n = 40
     expected = (memory.next_obs[0, n : 2 * n, 0] >= last["achieved_goal"][0]).astype(np.float32)
     assert np.array_equal(memory.reward[0, n : 2 * n], expected)
-    assert expected[-1] == 1.0
+    assert expected[-1] == 1.0 and expected.sum() > 1  # the car passes g' before the last step
+
+
+@pytest.mark.parametrize("task", ["mountaincar", "lunarlander", "lunarlander-gentle"])
+@pytest.mark.parametrize("rule", ["equal", "task"])
+def test_relabelled_successes_follow_her_success_in_random_play(task, rule):
+    env = make_goal_env(task)
+    memory = make_memory(env, her_success=rule)
+    actions = np.random.default_rng(1).integers(env.action_space.n, size=env.spec.max_episode_steps)
+    last = play(env, memory, actions.tolist(), seed=3)
+    n = memory.size[0] // 2
+    final = last["achieved_goal"]
+    achieved = np.array(memory._episode_achieved[0, 1 : n + 1])  # s_1 .. s_T, each step's next state
+    if rule == "equal":
+        expected = np.all(achieved == final, axis=-1)
+        assert expected[-1]  # the last step reaches g' = s_T by definition
+    else:
+        expected = env.compute_reward(achieved, np.repeat(final[None], n, 0), None) == 1
+    assert np.array_equal(memory.reward[0, n : 2 * n] == 1, expected)
+    assert sorted(memory.her_indices[0].tolist()) == (n + np.flatnonzero(expected)).tolist()
+    assert np.array_equal(memory.terminated[0, n : 2 * n] == 1, expected | (memory.terminated[0, :n] == 1))
+
+
+def test_robo_relabels_alike_under_both_rules(robo_env):
+    memories = {rule: make_memory(robo_env, her_success=rule) for rule in ("equal", "task")}
+    for memory in memories.values():
+        play(robo_env, memory, [F, F, L, R, F, R, F, L])
+    assert np.array_equal(memories["equal"].rows, memories["task"].rows)
+    assert memories["equal"].her_indices[0].tolist() == memories["task"].her_indices[0].tolist()
 
 
 def test_gather_returns_the_chosen_slots_per_agent(robo_env):

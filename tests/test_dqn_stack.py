@@ -53,7 +53,7 @@ def test_update_uses_autograds_gradient_and_loss():
     params = [p.clone().requires_grad_() for p in dqn.params]
     expected = autograd_loss(dqn, params, batch)
     expected.sum().backward()
-    loss = dqn.update(batch, np.arange(3))
+    loss, _ = dqn.update(batch, np.arange(3))
     np.testing.assert_allclose(loss, expected.detach().numpy(), rtol=1e-5)
     for grad, param in zip(dqn.grads, params):
         torch.testing.assert_close(grad, param.grad, rtol=1e-4, atol=1e-6)
@@ -127,5 +127,5 @@ def test_update_does_not_depend_on_what_earlier_updates_left_in_its_scratch_tens
         fresh = small_stack()  # the same state, scratch tensors never used
         fresh.load_state_dict(used.state_dict())
         batch = Transitions(*(f[agents] for f in random_batch(rng)))
-        np.testing.assert_array_equal(used.update(batch, agents), fresh.update(batch, agents))
+        np.testing.assert_array_equal(used.update(batch, agents).loss, fresh.update(batch, agents).loss)
         assert torch.equal(used.weights, fresh.weights)

@@ -56,7 +56,7 @@ def test_analysis_edits_keep_results_and_checkpoints_and_training_edits_do_not(t
     half.wait()
     before = fingerprint(copy)
     edit(copy / "oymb" / "plots.py", 'ylabel="cumulative real-goal successes"', 'ylabel="successes so far"')
-    edit(copy / "oymb" / "cli.py", '"train HER and HER+OYMB on one task"', '"train both variants"')
+    edit(copy / "oymb" / "cli.py", '"train HER and its samplers on one task"', '"train the variants"')
     edit(copy / "oymb" / "report.py", '"""A GitHub-flavoured Markdown table."""', '"""A Markdown table."""')
     assert fingerprint(copy) == before
     reused = oymb(copy, "train", *FAST, "--out", str(out), cwd=tmp_path)

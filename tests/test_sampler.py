@@ -7,7 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from oymb.buffer import HER, REAL
-from oymb.sampler import OYMBSampler, draw
+from oymb.config import TrainConfig
+from oymb.sampler import OYMBSampler, UniformSampler, draw
 from oymb.schedules import FIGURE1_SCHEDULE, EpsilonSchedule, ManualSchedule, MultiplicativeSchedule
 
 
@@ -61,16 +62,16 @@ def test_draws_after_ring_overwrites_are_never_stale(robo_env, ops):
         assert (batch.obs[0, :k, 1] == REAL).all() and (batch.obs[0, k : k + h, 1] == HER).all()
 
 
-def test_her_agents_sample_uniformly_and_keep_lambda_zero(robo_env):
+def test_her_agents_sample_uniformly_and_have_no_lambda(robo_env):
     memory = filled(robo_env, 5, 5, 50)
     u = np.random.default_rng(0).random((1, 64))
-    sampler = OYMBSampler(MultiplicativeSchedule(0.25, 1.0, 0.25), is_oymb=np.array([False]))
+    sampler = UniformSampler(TrainConfig("robo-easy").resolve(), np.arange(1))
     d = sampler.sample(memory, u, np.arange(1))
     assert np.array_equal(d.indices, draw(memory, np.zeros(1), u).indices)
-    assert (d.n_real[0], d.n_her[0], d.n_uniform[0]) == (0, 0, 64)
+    assert (d.n_real[0], d.n_her[0], d.n_uniform[0]) == (0, 0, 64) and d.weights is None
     assert np.array_equal(d.indices[0], np.floor(u[0] * 60).astype(int))
     sampler.end_episode(0, 1)
-    assert sampler.lam.tolist() == [0.0]
+    assert np.isnan(sampler.facts(0)["lam"])
 
 
 def test_rows_drawn_from_chosen_agents_match_each_agents_own_draw(robo_env):
@@ -127,10 +128,10 @@ def test_figure1_manual_schedule():
     s = FIGURE1_SCHEDULE
     assert s.initial() == 0.04
     assert s.value(np.arange(100)).tolist() == [0.04] * 25 + [0.025] * 25 + [0.055] * 50
-    sampler = OYMBSampler(s, is_oymb=np.array([True, True]))
+    sampler = OYMBSampler(TrainConfig("lunarlander").resolve(), np.arange(2), schedule=s)
     sampler.end_episode(0, 25)
     sampler.end_episode(1, 50)
-    assert sampler.lam.tolist() == [0.025, 0.055]
+    assert [sampler.facts(a)["lam"] for a in (0, 1)] == [0.025, 0.055]
     with pytest.raises(ValueError, match="starts"):
         ManualSchedule((1, 5), (0.1, 0.2))
 
