@@ -2,22 +2,26 @@
 
 Cells follow the naming of ``studies/beyond.toml``: ``A-<task>`` (the paper's settings),
 ``B-<task>-horizon-<h>`` (epsilon horizon), ``C-<task>-lam-<lambda>`` (constant lambda) and
-``D-<task>-future`` (HER's "future" strategy). Every comparison is OYMB against HER on the same
-seeds, by final cumulative real-goal successes (``oymb.report.comparison_row``).
+``D-<task>-future`` (HER's "future" strategy). Every comparison is a variant of the cell
+against the baseline (``oymb.variants.BASELINE`` unless named) on the same seeds, plus any
+pair the caller names, by final cumulative real-goal successes (``oymb.report.compared``); each
+table is one Holm family, judged by ``oymb.stats.decide``.
 """
 
 from __future__ import annotations
 
 import json
 import re
+from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
 
-from oymb.paper import CLAIMS, Claim
-from oymb.report import comparison_row, final_successes, paired_finals
+from oymb.paper import AT_LEAST_AS_WELL, HELPS
+from oymb.report import compared, judged
 from oymb.result_files import read_verified_csv
 from oymb.study import Cell, cell_paths, load_study
+from oymb.variants import BASELINE
 
 NAMES = {
     "A": re.compile(r"^A-(?P<task>[a-z-]+)$"),
@@ -25,8 +29,6 @@ NAMES = {
     "C": re.compile(r"^C-(?P<task>[a-z-]+)-lam-(?P<setting>[0-9.]+)$"),
     "D": re.compile(r"^D-(?P<task>[a-z-]+)-future$"),
 }
-AT_LEAST_AS_WELL = Claim("at least as well", 1.0, True)
-"""What a comparison outside the paper's five claims is judged against."""
 
 
 def load_cells(study_file: Path | str, out: Path | str) -> dict[str, pd.DataFrame]:
@@ -45,28 +47,30 @@ def grouped(cells: dict[str, pd.DataFrame], group: str) -> list[tuple[str, str |
     return found
 
 
-def compared(frame: pd.DataFrame, claim: Claim) -> dict:
-    finals = final_successes(frame)
-    by = paired_finals(finals, frame.task.iloc[0])
-    return comparison_row(by["oymb"].to_numpy(), by["her"].to_numpy(), claim)
+def verdict_table(cells: dict[str, pd.DataFrame], baseline: str = BASELINE,
+                  pairs: Sequence[tuple[str, str]] = ()) -> pd.DataFrame:
+    """A: each task at the paper's settings, the paper's variant against the paper's claim
+    (any other comparison judged "helps"); one family."""
+    return judged([{"cell": name, "task": task, **row}
+                   for task, _, name in grouped(cells, "A")
+                   for row in compared(cells[name], "study_verdicts", HELPS, baseline, pairs)])
 
 
-def verdict_table(cells: dict[str, pd.DataFrame]) -> pd.DataFrame:
-    """A: each task at the paper's settings against the paper's claim."""
-    return pd.DataFrame([{"cell": name, "task": task, **compared(cells[name], CLAIMS[task])}
-                         for task, _, name in grouped(cells, "A")])
+def setting_table(cells: dict[str, pd.DataFrame], group: str, setting: str, baseline: str = BASELINE,
+                  pairs: Sequence[tuple[str, str]] = ()) -> pd.DataFrame:
+    """B or C: each variant against the baseline at each value of ``setting``, judged "at least
+    as well" (non-inferior); the group is one family."""
+    family = {"B": "study_epsilon_horizon", "C": "study_lambda"}.get(group, f"study_{group}")
+    return judged([{"cell": name, "task": task, setting: float(value), **row}
+                   for task, value, name in grouped(cells, group)
+                   for row in compared(cells[name], family, AT_LEAST_AS_WELL, baseline, pairs,
+                                       paper_claims=False)])
 
 
-def setting_table(cells: dict[str, pd.DataFrame], group: str, setting: str) -> pd.DataFrame:
-    """B or C: OYMB against HER at each value of ``setting`` (judged "at least as well")."""
-    rows = [{"cell": name, "task": task, setting: float(value), **compared(cells[name], AT_LEAST_AS_WELL)}
-            for task, value, name in grouped(cells, group)]
-    return pd.DataFrame(rows)
-
-
-def future_table(cells: dict[str, pd.DataFrame]) -> pd.DataFrame:
-    """D against A: OYMB's ratio over HER under "final" (A's first runs, as many as D has) and
-    under "future", per task."""
+def future_table(cells: dict[str, pd.DataFrame], baseline: str = BASELINE,
+                 pairs: Sequence[tuple[str, str]] = ()) -> pd.DataFrame:
+    """D against A: each variant's ratio over the baseline under "final" (A's first runs, as
+    many as D has) and under "future", per task, judged "at least as well"; one family."""
     rows = []
     for task, _, name in grouped(cells, "D"):
         future = cells[name]
@@ -75,18 +79,22 @@ def future_table(cells: dict[str, pd.DataFrame]) -> pd.DataFrame:
             if frame is None:
                 continue
             frame = frame[frame.run < runs]
-            rows.append({"cell": name if strategy == "future" else f"A-{task}", "task": task,
-                         "her_strategy": strategy, **compared(frame, AT_LEAST_AS_WELL)})
-    return pd.DataFrame(rows)
+            rows += [{"cell": name if strategy == "future" else f"A-{task}", "task": task,
+                      "her_strategy": strategy, **row}
+                     for row in compared(frame, "study_future", AT_LEAST_AS_WELL, baseline, pairs,
+                                         paper_claims=False)]
+    return judged(rows)
 
 
-def study_tables(cells: dict[str, pd.DataFrame]) -> dict[str, pd.DataFrame]:
-    """Every table of the study, by the stem it is written under in ``tables/``."""
+def study_tables(cells: dict[str, pd.DataFrame], baseline: str = BASELINE,
+                 pairs: Sequence[tuple[str, str]] = ()) -> dict[str, pd.DataFrame]:
+    """Every table of the study, by the stem it is written under in ``tables/``: each variant
+    against ``baseline`` and each of ``pairs``, every table one Holm family."""
     return {
-        "study_verdicts": verdict_table(cells),
-        "study_epsilon_horizon": setting_table(cells, "B", "epsilon_horizon"),
-        "study_lambda": setting_table(cells, "C", "lam"),
-        "study_future": future_table(cells),
+        "study_verdicts": verdict_table(cells, baseline, pairs),
+        "study_epsilon_horizon": setting_table(cells, "B", "epsilon_horizon", baseline, pairs),
+        "study_lambda": setting_table(cells, "C", "lam", baseline, pairs),
+        "study_future": future_table(cells, baseline, pairs),
     }
 
 

@@ -31,16 +31,17 @@ def test_every_task_is_committed_at_paper_scale_with_provenance():
 def test_results_table_agrees_with_the_results_csvs():
     committed = pd.read_csv(DATA / "tables" / "results.csv")
     recomputed = results_table(load_results(DATA / "results"))
+    assert list(committed.columns) == list(recomputed.columns)
     assert list(committed.task) == list(recomputed.task)
-    numbers = [c for c in committed.columns if c not in ("task", "paper_claim", "verdict")]
-    assert numbers == [c for c in recomputed.columns if c not in ("task", "paper_claim", "verdict")]
-    for column in numbers:
-        np.testing.assert_allclose(committed[column], recomputed[column], rtol=1e-8, equal_nan=True)
-    assert list(committed.verdict) == list(recomputed.verdict)
+    for column in committed.columns:
+        if pd.api.types.is_numeric_dtype(recomputed[column]):
+            np.testing.assert_allclose(committed[column], recomputed[column], rtol=1e-8, equal_nan=True)
+        else:  # the variants, claims, families and verdicts
+            assert list(committed[column]) == list(recomputed[column]), column
 
 
 def test_report_shows_the_committed_tables_verbatim():
     report = (DATA.parent / "REPORT.md").read_text()
-    for name in ("results", "table3_hyperparameters", "table1_lidar", "sb3_bitflip"):
+    for name in ("results", "table2_hyperparameters", "table1_lidar", "sb3_bitflip"):
         table = (DATA / "tables" / f"{name}.md").read_text().strip()
         assert table in report, f"REPORT.md does not show data/tables/{name}.md as it is"

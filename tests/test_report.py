@@ -1,4 +1,4 @@
-"""The report's computations: final successes, the bootstrap ratio and the verdict rule."""
+"""The report's computations: final successes, the bootstrap ratio, N-variant tables."""
 
 import math
 
@@ -6,10 +6,20 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from oymb.paper import CLAIMS, Claim, verdict
-from oymb.report import final_successes, hyperparameter_table, lidar_table, to_markdown
-from oymb.stats import compare, probability_of_improvement, runs_to_settle
+from oymb.paper import CLAIMS, HELPS
+from oymb.report import (
+    PAPER_FAMILY,
+    comparisons,
+    final_successes,
+    hyperparameter_table,
+    in_order,
+    lidar_table,
+    results_table,
+    to_markdown,
+)
+from oymb.stats import KINDS, compare, holm, probability_of_improvement, runs_to_settle
 from oymb.tasks import PAPER_TASKS, TASKS
+from oymb.variants import BASELINE, VARIANTS
 
 
 def test_final_successes_take_each_runs_last_episode():
@@ -42,25 +52,105 @@ def test_runs_to_settle_grow_with_the_spread_and_shrink_with_the_gap():
     assert runs_to_settle(her, her, 1.0) == math.inf
 
 
-def test_verdict_rule():
-    twice = Claim("over twice as often", 2.0, False)
-    assert verdict(twice, 2.5, 2.1, 3.0) == "reproduced"
-    assert verdict(twice, 2.5, 1.5, 3.0) == "inconclusive"
-    assert verdict(twice, 1.2, 0.9, 1.6) == "not reproduced"
-    tie = Claim("at least as well", 1.0, True)
-    assert verdict(tie, 1.0, 0.8, 1.3) == "reproduced"
-    assert verdict(tie, 0.9, 0.7, 1.1) == "inconclusive"
-    assert verdict(tie, 0.5, 0.3, 0.8) == "not reproduced"
-    assert verdict(twice, float("nan"), float("nan"), float("nan")) == "inconclusive"
+def test_every_task_has_a_claim_of_a_known_kind():
     assert set(CLAIMS) == set(TASKS)
+    assert {claim.kind for claim in CLAIMS.values()} <= set(KINDS)
+
+
+def frame_of(finals: dict[str, list[float]], task: str = "robo-medium") -> pd.DataFrame:
+    """A results frame of one task whose runs end (after two episodes) at ``finals``."""
+    return pd.DataFrame([
+        {"task": task, "variant": v, "run": run, "episode": episode,
+         "cumulative_successes": final * (episode + 1) / 2}
+        for v, runs in finals.items() for run, final in enumerate(runs) for episode in (0, 1)
+    ])
+
+
+def test_results_table_compares_every_variant_present_against_the_baseline():
+    rng = np.random.default_rng(1)
+    her = rng.integers(5, 15, 8).astype(float)
+    finals = {"oymb-per": her * 1.5, "her": her, "per": her + rng.normal(0, 1, 8), "oymb": her * 3}
+    table = results_table(frame_of(finals))
+    assert list(table.variant) == ["oymb", "per", "oymb-per"]  # the registry's order
+    assert set(table.baseline) == {BASELINE}
+    assert list(table.family) == [PAPER_FAMILY, "other", "other"]
+    assert list(table.claim) == [CLAIMS["robo-medium"].text, HELPS.text, HELPS.text]
+    assert {"p_value", "p_holm", "verdict", "claim_verdict"} <= set(table.columns)
+    other = table[table.family == "other"]
+    np.testing.assert_allclose(other.p_holm, holm(other.p_value))
+    oymb = table.iloc[0]
+    assert oymb.ratio == pytest.approx(3.0) and oymb.p_holm == oymb.p_value  # a family of one
+    assert (oymb.verdict, oymb.claim_verdict) == ("helps", "reproduced")
+    named = results_table(frame_of(finals), pairs=[("oymb", "per"), ("oymb", "her")])
+    assert list(zip(named.variant, named.baseline))[-1] == ("oymb", "per")  # named, once
+    assert len(named) == 4
+    against_per = results_table(frame_of(finals), baseline="per")
+    assert list(against_per.variant) == ["her", "oymb", "oymb-per"]
+    assert set(against_per.family) == {"other"}  # the paper claims nothing against PER
+
+
+def test_in_order_and_comparisons_follow_the_registry():
+    assert in_order(["zeta", "oymb", "her", "her", "alpha"]) == ["her", "oymb", "alpha", "zeta"]
+    assert comparisons(["per", "her", "oymb"]) == [("oymb", "her"), ("per", "her")]
+    assert comparisons(["per", "oymb"]) == []  # no baseline, nothing against it
+    assert comparisons(["per", "oymb"], pairs=[("oymb", "per"), ("oymb", "her")]) == [("oymb", "per")]
 
 
 def test_tables_read_the_single_sources():
-    table3 = hyperparameter_table()
-    assert table3.set_index("task")["lambda"].to_dict() == {t: TASKS[t].lam for t in PAPER_TASKS}
+    table2 = hyperparameter_table()
+    assert table2.set_index("task")["lambda"].to_dict() == {t: TASKS[t].lam for t in PAPER_TASKS}
     assert lidar_table().to_dict("list") == {
         "squares_away": ["1", "2", "3", ">=4"], "reading_low": [10, 31, 81, 151],
         "reading_high": [30, 80, 150, 300],
     }
     md = to_markdown(lidar_table())
     assert md.splitlines()[0] == "| squares_away | reading_low | reading_high |"
+
+
+def test_one_colour_per_registry_variant_and_a_fixed_one_for_others():
+    from oymb import plots
+
+    assert set(plots.VARIANT_COLOURS) == set(VARIANTS)
+    assert len(set(plots.VARIANT_COLOURS.values())) == len(VARIANTS)
+    assert [plots.label(v) for v in VARIANTS] == [v.label for v in VARIANTS.values()]
+    assert plots.colour("no-such-sampler") == plots.colour("no-such-sampler") in plots.PALETTE
+    assert plots.colour("no-such-sampler") not in plots.VARIANT_COLOURS.values()
+    assert plots.label("no-such-sampler") == "no-such-sampler"
+
+
+def test_curves_and_forest_show_every_variant_in_its_colour():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.colors import to_hex
+
+    from oymb import plots
+
+    finals = {v: [4.0 + i, 6.0 + i, 5.0 + i] for i, v in enumerate(reversed(list(VARIANTS)))}
+    ax = plots.cumulative_successes(frame_of(finals), "robo-medium", "curves")
+    shown = {t.get_text(): to_hex(h.get_color()) for t, h in zip(ax.get_legend().get_texts(),
+                                                                ax.get_legend().legend_handles)}
+    assert shown == {v.label: plots.VARIANT_COLOURS[name].lower() for name, v in VARIANTS.items()}
+    table = results_table(frame_of(finals)).assign(label=lambda t: t.variant)
+    ax = plots.forest(table, "forest")
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels == [f"{v.label}, 95% CI" for name, v in VARIANTS.items() if name != BASELINE]
+    matplotlib.pyplot.close("all")
+
+
+def test_study_tables_compare_every_variant_and_named_pair_in_one_family_per_table():
+    from oymb.study_report import study_tables
+
+    her = np.array([8.0, 10, 12, 9, 11])
+    finals = {"her": her, "oymb": her * 1.2, "per": her + 1, "oymb-per": her * 0.9}
+    cells = {"A-robo-medium": frame_of(finals), "C-robo-medium-lam-0.5": frame_of(finals),
+             "C-robo-medium-lam-0.75": frame_of(finals)}
+    tables = study_tables(cells, pairs=[("oymb", "per")])
+    lam = tables["study_lambda"]
+    assert list(zip(lam.variant, lam.baseline)) == [
+        ("oymb", "her"), ("per", "her"), ("oymb-per", "her"), ("oymb", "per")] * 2
+    assert set(lam.family) == {"study_lambda"} and set(lam.claim) == {"at least as well"}
+    np.testing.assert_allclose(lam.p_holm, holm(lam.p_value))  # 8 tests, one family
+    verdicts = tables["study_verdicts"]
+    assert list(verdicts.claim) == [CLAIMS["robo-medium"].text] + [HELPS.text] * 3
+    assert tables["study_future"].empty and tables["study_epsilon_horizon"].empty

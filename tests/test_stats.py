@@ -1,0 +1,70 @@
+"""The decision rule (docs/design.md, "Statistics"): Holm's adjustment and every verdict branch."""
+
+import math
+
+import numpy as np
+import pytest
+
+from oymb.paper import AT_LEAST_AS_WELL, CLAIMS, HELPS, Claim
+from oymb.stats import ALPHA, MARGIN, Comparison, decide, holm, threshold
+
+NAN = math.nan
+
+
+def test_holm_against_a_hand_computed_family():
+    # sorted: 0.01 x 4 = 0.04; 0.02 x 3 = 0.06; 0.03 x 2 = 0.06; 0.5 x 1 = 0.5 (each at least the last)
+    np.testing.assert_allclose(holm([0.03, 0.5, 0.01, 0.02]), [0.06, 0.5, 0.04, 0.06])
+    # a later product smaller than an earlier one is raised to it (the step-down's monotonicity)
+    np.testing.assert_allclose(holm([0.01, 0.04, 0.045]), [0.03, 0.08, 0.08])
+    np.testing.assert_allclose(holm([0.2, 0.6]), [0.4, 0.6])
+    np.testing.assert_allclose(holm([0.7, 0.9]), [1.0, 1.0])  # capped at 1
+    assert holm([0.04]).tolist() == [0.04]  # a family of one is not adjusted
+    with pytest.raises(ValueError):
+        holm([0.1, NAN])
+
+
+def comparison(ratio: float, low: float, high: float, p: float) -> Comparison:
+    return Comparison(10, 10.0, 10.0 * ratio, ratio, low, high, p, 0.5, 0.4, 0.6)
+
+
+def one(claim: Claim, ratio: float, low: float, high: float, p: float = 0.001):
+    (d,) = decide([(comparison(ratio, low, high, p), claim)])
+    return d.verdict, d.claim_verdict
+
+
+TWICE = Claim("over twice as often", "factor", 2.0)
+
+
+def test_each_branch_of_the_rule():
+    assert one(HELPS, 1.5, 1.2, 1.9) == ("helps", "reproduced")
+    assert one(HELPS, 1.5, 1.2, 1.9, p=0.2) == ("inconclusive", "inconclusive")  # not significant
+    assert one(HELPS, 1.3, 0.98, 1.7) == ("inconclusive", "inconclusive")  # bound not above 1
+    assert one(HELPS, 0.6, 0.4, 0.8) == ("hurts", "not reproduced")
+    assert one(HELPS, 0.6, 0.4, 0.8, p=0.2) == ("inconclusive", "not reproduced")  # no gain in the interval
+    assert one(AT_LEAST_AS_WELL, 1.0, MARGIN, 1.1, p=0.9) == ("at least as well", "reproduced")
+    assert one(AT_LEAST_AS_WELL, 1.15, 0.80, 1.66, p=0.6) == ("inconclusive", "inconclusive")  # robo-medium
+    assert one(AT_LEAST_AS_WELL, 1.5, 1.2, 1.9) == ("helps", "reproduced")
+    assert one(AT_LEAST_AS_WELL, 0.6, 0.4, 0.8) == ("hurts", "not reproduced")
+    assert one(AT_LEAST_AS_WELL, 0.6, 0.4, 0.8, p=0.06) == ("inconclusive", "inconclusive")
+    assert one(AT_LEAST_AS_WELL, 0.95, 0.92, 0.98) == ("at least as well", "reproduced")  # inside the margin
+    assert one(TWICE, 2.5, 2.1, 3.0) == ("helps", "reproduced")
+    assert one(TWICE, 2.5, 2.1, 3.0, p=0.3) == ("inconclusive", "inconclusive")
+    assert one(TWICE, 1.6, 1.2, 1.9) == ("helps", "not reproduced")  # helps, but short of twice
+    assert one(TWICE, 2.2, 1.5, 3.0) == ("helps", "inconclusive")
+    assert one(TWICE, 1.0, 0.99, 1.03, p=1.0) == ("inconclusive", "not reproduced")
+    for claim in (HELPS, AT_LEAST_AS_WELL, TWICE):
+        assert one(claim, NAN, NAN, NAN) == ("inconclusive", "inconclusive")
+    assert [threshold(c) for c in (HELPS, AT_LEAST_AS_WELL, TWICE, CLAIMS["robo-hard"])] == [1, MARGIN, 2, 4]
+    with pytest.raises(ValueError):
+        threshold(Claim("bigger", "larger"))
+
+
+def test_the_family_shares_the_adjustment():
+    # alone, p = 0.02 helps; beside four others it is 0.02 x 5 = 0.1 and no longer does
+    strong = comparison(1.5, 1.2, 1.9, 0.02)
+    assert decide([(strong, HELPS)])[0].verdict == "helps"
+    family = [(strong, HELPS)] + [(comparison(1.0, 0.8, 1.2, 0.5), HELPS)] * 4
+    decisions = decide(family)
+    assert decisions[0].p_holm == pytest.approx(0.1) and decisions[0].p_holm >= ALPHA
+    assert [d.verdict for d in decisions] == ["inconclusive"] * 5
+    assert decide([]) == []
