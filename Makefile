@@ -60,7 +60,7 @@ $(1)/notebooks/report.ipynb: notebooks/report.ipynb $(foreach t,$(TASKS),$(1)/no
 
 # SB3's DQN with HerReplayBuffer against OYMBReplayBuffer (README.md, "OYMB in Stable-Baselines3")
 $(1)/notebooks/sb3.ipynb: notebooks/sb3.ipynb oymb/sb3.py oymb/schedules.py oymb/stats.py oymb/report.py \
-		oymb/result_files.py | $(STAMP)
+		oymb/result_files.py oymb/sb3_plots.py | $(STAMP)
 	mkdir -p $(1)/notebooks $(1)/results $(1)/figures $(1)/tables
 	$(PAPERMILL) $$< $$@ -p root $(1) $(4)
 
