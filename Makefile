@@ -38,34 +38,49 @@ test: lint pytest
 bench: setup
 	$(PY) benchmarks/bench_lunarlander.py
 
-# pipeline(ROOT, TASK_ARGS, FIGURE1_ARGS, SB3_ARGS): the rules that build ROOT/{notebooks,results,figures,tables}
-define pipeline
-$(1)/notebooks/task-%.ipynb: notebooks/task.ipynb $(TRAINING_SOURCES) | $(STAMP)
-	mkdir -p $(1)/notebooks $(1)/results $(1)/figures
-	$(PAPERMILL) $$< $$@ -p task $$* -p root $(1) $(2)
-
-$(1)/notebooks/figure1.ipynb: notebooks/figure1.ipynb $(TRAINING_SOURCES) oymb/diagnostics.py \
-		$(ANALYSIS_SOURCES) | $(STAMP)
-	mkdir -p $(1)/notebooks $(1)/results $(1)/figures
-	$(PAPERMILL) $$< $$@ -p root $(1) $(3)
-
-$(1)/notebooks/robo.ipynb: notebooks/robo.ipynb oymb/robo.py $(ANALYSIS_SOURCES) | $(STAMP)
-	mkdir -p $(1)/notebooks $(1)/figures $(1)/tables
-	$(PAPERMILL) $$< $$@ -p root $(1)
-
-$(1)/notebooks/report.ipynb: notebooks/report.ipynb $(foreach t,$(TASKS),$(1)/notebooks/task-$(t).ipynb) \
-		$(ANALYSIS_SOURCES) | $(STAMP)
-	mkdir -p $(1)/notebooks $(1)/figures $(1)/tables
-	$(PAPERMILL) $$< $$@ -p root $(1)
-
-# SB3's DQN with HerReplayBuffer against OYMBReplayBuffer (README.md, "OYMB in Stable-Baselines3")
-$(1)/notebooks/sb3.ipynb: notebooks/sb3.ipynb oymb/sb3.py oymb/schedules.py oymb/stats.py oymb/report.py \
-		oymb/result_files.py | $(STAMP)
+# Notebook jobs are decided by content, not by file times (docs/design.md, "Make and results"):
+# job(ROOT, NAME, NOTEBOOK, SOURCES, WRITES, PARAMETERS, AFTER) makes ROOT/notebooks/NAME.ipynb by
+# running NOTEBOOK with PARAMETERS; it reads SOURCES and what the jobs AFTER wrote, and writes
+# WRITES (paths under ROOT). Its target depends only on stamps: oymb/freshness.py dates
+# ROOT/.make/NAME.stale 1970 while ROOT/.make/NAME.json, the record of what made its outputs,
+# matches the files as they are (else now, saying why in one line), and the job reruns when its
+# stamp or the stamp of a job it reads from is new.
+FRESH := $(PYTHON) oymb/freshness.py
+define job
+$(1)/$(2).writes := $(5:%=$(1)/%)
+$(1)/.make/$(2).stale: FORCE
+	+@$(FRESH) check $$@ --inputs $(3) $(4) $(foreach j,$(7),$$($(1)/$(j).writes)) \
+		--outputs $(1)/notebooks/$(2).ipynb $(5:%=$(1)/%) -- $(6)
+$(1)/notebooks/$(2).ipynb: $(1)/.make/$(2).stale $(7:%=$(1)/.make/%.stale) \
+		| $(7:%=$(1)/notebooks/%.ipynb) $(STAMP)
 	mkdir -p $(1)/notebooks $(1)/results $(1)/figures $(1)/tables
-	$(PAPERMILL) $$< $$@ -p root $(1) $(4)
+	$(PAPERMILL) $(3) $$@ $(6)
+	@$(FRESH) record $(1)/.make/$(2).stale
+endef
+FORCE:
 
-$(1)/all: $(foreach t,$(TASKS),$(1)/notebooks/task-$(t).ipynb) $(1)/notebooks/figure1.ipynb \
-	$(1)/notebooks/robo.ipynb $(1)/notebooks/report.ipynb $(1)/notebooks/sb3.ipynb
+# what each notebook writes (under its root) and, for the report, which jobs' results it reads
+TASK_JOBS := $(TASKS:%=task-%)
+FIGURE1_WRITES := results/figure1.csv results/figure1.json figures/figure1.png
+ROBO_WRITES := figures/robo_maze.png tables/table1_lidar.csv tables/table1_lidar.md
+REPORT_WRITES := figures/figure2_lunarlander.png figures/figure2_mountaincar.png \
+	$(foreach t,easy medium hard,figures/figure3_robo-$(t).png) \
+	$(foreach t,table3_hyperparameters results,tables/$(t).csv tables/$(t).md)
+SB3_WRITES := results/sb3_bitflip.csv results/sb3_bitflip.json figures/sb3_bitflip.png \
+	tables/sb3_bitflip.csv tables/sb3_bitflip.md
+
+# pipeline(ROOT, TASK_ARGS, FIGURE1_ARGS, SB3_ARGS): the jobs that build ROOT/{notebooks,results,figures,tables}
+define pipeline
+$(foreach t,$(TASKS),$(eval $(call job,$(1),task-$(t),notebooks/task.ipynb,$(TRAINING_SOURCES),\
+	results/$(t).csv results/$(t).json,-p root $(1) -p task $(t) $(2))))
+$(eval $(call job,$(1),figure1,notebooks/figure1.ipynb,$(TRAINING_SOURCES) oymb/diagnostics.py \
+	$(ANALYSIS_SOURCES),$(FIGURE1_WRITES),-p root $(1) $(3)))
+$(eval $(call job,$(1),robo,notebooks/robo.ipynb,oymb/robo.py $(ANALYSIS_SOURCES),$(ROBO_WRITES),-p root $(1)))
+$(eval $(call job,$(1),report,notebooks/report.ipynb,$(ANALYSIS_SOURCES),$(REPORT_WRITES),-p root $(1),$(TASK_JOBS)))
+# SB3's DQN with HerReplayBuffer against OYMBReplayBuffer (README.md, "OYMB in Stable-Baselines3")
+$(eval $(call job,$(1),sb3,notebooks/sb3.ipynb,oymb/sb3.py oymb/schedules.py oymb/stats.py oymb/report.py \
+	oymb/result_files.py,$(SB3_WRITES),-p root $(1) $(4)))
+$(1)/all: $(foreach j,$(TASK_JOBS) figure1 robo report sb3,$(1)/notebooks/$(j).ipynb)
 endef
 
 # extra papermill arguments for the paper-scale task and Figure 1 notebooks, e.g.
