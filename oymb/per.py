@@ -35,32 +35,42 @@ class SumTrees:
     def total(self, rows: np.ndarray) -> np.ndarray:
         return self._flat[np.asarray(rows) * self.width + 1]
 
+    def covering(self, size: int) -> tuple[int, int]:
+        """The leftmost node whose subtree holds leaves 0 .. size - 1, and its height: every
+        leaf beyond is 0, so its sum is the root's and a search from it ends where one from the
+        root does (adding 0.0 is exact), in fewer levels."""
+        height = max(0, (size - 1).bit_length())
+        return self.leaves >> height, height
+
     def get(self, rows: np.ndarray, slots: np.ndarray) -> np.ndarray:
         """The leaves at ``slots`` of ``rows`` (broadcast together)."""
         return self._flat[rows * self.width + self.leaves + slots]
 
     def set(self, rows: np.ndarray, slots: np.ndarray, values: np.ndarray) -> None:
         """Set leaves (1-D, aligned; a repeated leaf takes its last value) and their ancestors."""
+        flat = self._flat
         base = np.asarray(rows, np.int64) * self.width
         node = np.asarray(slots, np.int64) + self.leaves
-        self._flat[base + node] = values
+        flat[base + node] = values
         for _ in range(self.depth):
             node >>= 1
             left = base + 2 * node
-            self._flat[base + node] = self._flat[left] + self._flat[left + 1]
+            flat[left - node] = flat[left] + flat[left + 1]  # the parent, base + node
 
-    def find(self, rows: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    def find(self, rows: np.ndarray, targets: np.ndarray, size: int | None = None) -> np.ndarray:
         """Per row of ``targets`` (rows, batch) in [0, total): the leaf whose prefix-sum span
-        holds each target (descending: left when the target is below the left child's sum)."""
+        holds each target (descending: left when the target is below the left child's sum).
+        ``size``: no row has a non-zero leaf at or beyond it (the search starts lower)."""
+        start, height = self.covering(size or self.leaves)
         base = (np.asarray(rows, np.int64) * self.width)[:, None]
-        node = np.ones(targets.shape, np.int64)
+        node = np.full(targets.shape, start, np.int64)
         targets = targets.copy()
-        for _ in range(self.depth):
-            left = 2 * node
-            left_sum = self._flat[base + left]
+        for _ in range(height):
+            node <<= 1
+            left_sum = self._flat[base + node]
             right = targets >= left_sum
-            targets -= np.where(right, left_sum, 0.0)
-            node = left + right
+            targets -= left_sum * right
+            node += right
         return node - self.leaves
 
     def leaf_values(self, n_slots: int) -> np.ndarray:
@@ -122,8 +132,8 @@ class PrioritisedSampler(Sampler):
         weights, normalised by each row's largest weight over ``part`` (default: all)."""
         local = np.arange(len(self.agents))[rows]
         total = self.trees.total(local)[:, None]
-        slots = self.trees.find(local, uniforms * total)
         size = memory.size[agents][:, None]
+        slots = self.trees.find(local, uniforms * total, int(size.max()))
         slots = np.minimum(slots, size - 1)  # rounding at the top end never picks an empty leaf
         probability = self.trees.get(local[:, None], slots) / total
         weights = (size * probability) ** -self.beta(rows)[:, None]
@@ -146,7 +156,8 @@ class PrioritisedSampler(Sampler):
         local = np.repeat(np.arange(len(self.agents))[rows], indices.shape[1])
         priorities = (np.abs(td_errors.astype(np.float64)) + self.eps) ** self.alpha
         self.trees.set(local, indices.reshape(-1), priorities.reshape(-1))
-        np.maximum.at(self.max_priority, local, priorities.reshape(-1))
+        rows_max = priorities.max(axis=1)  # one row per agent
+        self.max_priority[rows] = np.maximum(self.max_priority[rows], rows_max)
 
     def end_episode(self, agent, episodes_done):
         self.episode[agent - self.first] = episodes_done
