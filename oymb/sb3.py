@@ -6,11 +6,15 @@ successes first (stored transitions that met their own desired goal), then relab
 successes (a stored transition with a goal the strategy may give it and that it meets), and
 the rest is sampled exactly as ``HerReplayBuffer`` samples; lambda moves by ``delta`` after
 each finished episode, clipped at ``lam_limit``. With ``lam=0`` it is ``HerReplayBuffer``.
+The pools are kept incrementally (``PrefixSums``), so ``sample`` does not scan the buffer; with
+``real_split="per-goal"`` the real share is split equally across the desired goals that have
+real successes.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -27,6 +31,16 @@ PAIR_CHUNK = 4096
 """Goal pairs handed to ``compute_reward`` at once when counting an episode's relabelled
 successes (bounds the memory for image goals)."""
 
+BLOCK = 32
+"""Flat indices per block of ``PrefixSums``: a draw reads one block's weights; a refresh moves
+the sums of the blocks after the changed ones (a few tens of thousands at 1M slots)."""
+
+VALID, REAL, RELABELLED = range(3)
+"""The pools' columns in ``PrefixSums``: drawable transitions (SB3's ``ep_length > 0``), real
+successes among them, and their counts of relabelled successes."""
+
+REAL_SPLITS = ("pooled", "per-goal")
+
 
 @dataclass(frozen=True)
 class Composition:
@@ -35,6 +49,9 @@ class Composition:
     real: int
     relabelled: int
     rest: int
+    real_per_goal: tuple[int, ...] = ()
+    """With ``real_split="per-goal"``: the real part's count for each goal, in the buffer's goal
+    order (``OYMBReplayBuffer.goals``); empty with the pooled draw."""
 
 
 def box(batch_size: int, lam: float, real_pool: int, relabelled_pool: int) -> Composition:
@@ -49,6 +66,54 @@ def box(batch_size: int, lam: float, real_pool: int, relabelled_pool: int) -> Co
     return Composition(real, relabelled, batch_size - real - relabelled)
 
 
+Weights = Callable[[np.ndarray, Sequence[int]], np.ndarray]
+"""``weights(flat, columns)``: the leaves' weights at the indices ``flat`` (any shape), one
+column per entry of ``columns`` in the last axis, as int64."""
+
+
+class PrefixSums:
+    """Running sums of non-negative integer weights over the flat indices ``0..size-1``, in a
+    few columns, kept per block of BLOCK indices: ``select`` finds the index at a prefix
+    position with one binary search over the blocks and one block's weights, without a scan;
+    a refresh rereads the changed blocks and moves the sums after them. The leaves' weights are
+    not stored: each call reads them through its ``weights``."""
+
+    def __init__(self, size: int, n_columns: int):
+        self.size = size
+        self.cumulative = np.zeros((n_columns, -(-size // BLOCK)), np.int64)
+        """Per column, the sum of the weights up to the end of each block."""
+
+    def totals(self) -> np.ndarray:
+        """Each column's sum over all leaves."""
+        return self.cumulative[:, -1]
+
+    def _leaves(self, blocks: np.ndarray, weights: Weights, columns: Sequence[int]) -> np.ndarray:
+        """The weights of the leaves of ``blocks``: one row of BLOCK per block, zero past the end."""
+        leaves = blocks[:, None] * BLOCK + np.arange(BLOCK)
+        inside = leaves < self.size
+        return weights(np.minimum(leaves, self.size - 1), columns) * inside[..., None]
+
+    def refresh(self, flat: np.ndarray, weights: Weights) -> None:
+        """Recompute the sums over the leaves ``flat`` from their weights now."""
+        blocks = np.unique(np.asarray(flat, np.int64) // BLOCK)
+        totals = self._leaves(blocks, weights, range(len(self.cumulative))).sum(axis=1).T
+        before = np.where(blocks > 0, self.cumulative[:, np.maximum(blocks - 1, 0)], 0)
+        running = np.cumsum(totals - (self.cumulative[:, blocks] - before), axis=1)
+        # each changed block's change moves every sum from that block on
+        spans = np.diff(np.append(blocks, self.cumulative.shape[1]))
+        self.cumulative[:, blocks[0]:] += np.repeat(running, spans, axis=1)
+
+    def select(self, column: int, targets: np.ndarray, weights: Weights) -> np.ndarray:
+        """For each target x in [0, total): the leaf i whose weights before it sum to at most x
+        and through it to more than x, that is ``np.searchsorted(np.cumsum(w), x, "right")``
+        over the leaves of nonzero weight w, with the same comparisons (int64 sums against x)."""
+        cumulative = self.cumulative[column]
+        blocks = np.searchsorted(cumulative, targets, "right")
+        before = np.where(blocks > 0, cumulative[np.maximum(blocks - 1, 0)], 0)
+        within = before[:, None] + np.cumsum(self._leaves(blocks, weights, [column])[..., 0], axis=1)
+        return blocks * BLOCK + (within <= targets[:, None]).sum(axis=1)
+
+
 class OYMBReplayBuffer(HerReplayBuffer):
     """``HerReplayBuffer`` whose minibatches hold a controlled share of successful tuples.
 
@@ -60,6 +125,13 @@ class OYMBReplayBuffer(HerReplayBuffer):
     A tuple is a success when its reward equals the reward for reaching its goal exactly,
     ``compute_reward(goal, goal, info)``: so 0/1 rewards and -1/0 rewards (``BitFlippingEnv``,
     gymnasium-robotics) both work. A stored transition whose info has ``is_success`` uses that.
+
+    ``real_split`` says how the real share is drawn: ``"pooled"`` (default) uniformly from all
+    real successes; ``"per-goal"`` split equally across the desired goals that have real
+    successes in the pool (goals told apart by exact equality, numbered in order of their
+    first real success; a remainder goes one each to the first goals in that order), each
+    goal's share drawn uniformly from its own real successes. For goal envs whose desired
+    goals come from a finite set.
     """
 
     def __init__(
@@ -78,7 +150,11 @@ class OYMBReplayBuffer(HerReplayBuffer):
         lam: float = 0.25,
         delta: float = 1.0,
         lam_limit: float | None = None,
+        real_split: str = "pooled",
     ):
+        if real_split not in REAL_SPLITS:
+            accepted = ", ".join(map(repr, REAL_SPLITS))
+            raise ValueError(f"real_split must be one of {accepted}, got {real_split!r}")
         super().__init__(
             buffer_size, observation_space, action_space, env, device=device, n_envs=n_envs,
             optimize_memory_usage=optimize_memory_usage,
@@ -100,6 +176,25 @@ class OYMBReplayBuffer(HerReplayBuffer):
         self.last_indices: dict[str, tuple[np.ndarray, ...]] = {}
         """The (slot, env) indices of the last sample's real and relabelled successes, and the
         slot whose achieved goal each relabelled one was given."""
+        self.real_split = real_split
+        self.goals: list[np.ndarray] = []
+        """With ``real_split="per-goal"``: the desired goals of real successes, in order of the
+        first real success of each (the goal order of ``Composition.real_per_goal``)."""
+        self._goal_ids: dict[bytes, int] = {}
+        self.goal_of = np.full((self.buffer_size, self.n_envs) if real_split == "per-goal" else (0, 0), -1)
+        """With ``real_split="per-goal"``: each stored real success's goal number, else -1."""
+        self._goal_pools: list[np.ndarray] = []
+        """Per goal, the flat (slot, env) indices of its drawable real successes, ascending."""
+        self._sums = PrefixSums(self.buffer_size * self.n_envs, 3)
+        """The pools (columns VALID, REAL, RELABELLED) over flat (slot, env) indices, kept as
+        SB3's bookkeeping changes: at an episode's end and when an add overwrites one."""
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        super().__setstate__(state)
+        if "_sums" not in state:  # pickled before the pools were kept: build them once
+            self.__dict__.update(real_split="pooled", goals=[], _goal_ids={}, goal_of=np.full((0, 0), -1),
+                                 _goal_pools=[], _sums=PrefixSums(self.buffer_size * self.n_envs, 3))
+            self._refresh(np.arange(self.buffer_size * self.n_envs))
 
     # ---- storing -------------------------------------------------------------------------
 
@@ -112,11 +207,71 @@ class OYMBReplayBuffer(HerReplayBuffer):
         done: np.ndarray,
         infos: list[dict[str, Any]],
     ) -> None:
-        self.real_success[self.pos] = self._met_own_goal(next_obs, reward, infos)
+        overwritten = self._overwritten()
+        self._leave_goal_pools(overwritten)
+        met = self._met_own_goal(next_obs, reward, infos)
+        self.real_success[self.pos] = met
+        if self.real_split == "per-goal":
+            goals = zip(next_obs["desired_goal"], met, strict=True)
+            self.goal_of[self.pos] = [self._goal_id(goal) if reached else -1 for goal, reached in goals]
         super().add(obs, next_obs, action, reward, done, infos)
+        self._refresh(overwritten)
         for _ in range(int(np.sum(done))):
             self.episodes_done += 1
             self.lam = float(self.schedule.next(np.array([self.lam]), np.array([self.episodes_done]))[0])
+
+    def _overwritten(self) -> np.ndarray:
+        """The flat indices whose episodes ``HerReplayBuffer.add`` is about to drop (its
+        arithmetic: from ``pos`` to the end of the stored episode there, per env)."""
+        flat = []
+        for env_idx in range(self.n_envs):
+            length = self.ep_length[self.pos, env_idx]
+            if length > 0:
+                slots = np.arange(self.pos, self.ep_start[self.pos, env_idx] + length) % self.buffer_size
+                flat.append(slots * self.n_envs + env_idx)
+        return np.concatenate(flat) if flat else np.zeros(0, np.int64)
+
+    def _leaf_weights(self, flat: np.ndarray, columns: Sequence[int]) -> np.ndarray:
+        """The pools' weights (``PrefixSums`` leaves) at flat (slot, env) indices, from the
+        buffer's own arrays."""
+        valid = self.ep_length.reshape(-1)[flat] > 0
+        by_column = {
+            VALID: lambda: valid,
+            REAL: lambda: self.real_success.reshape(-1)[flat] & valid,
+            RELABELLED: lambda: self.relabel_successes.reshape(-1)[flat] * valid,
+        }
+        return np.stack([by_column[c]() for c in columns], axis=-1).astype(np.int64)
+
+    def _refresh(self, flat: np.ndarray) -> None:
+        """Bring the pools up to date at the flat indices ``flat`` (after SB3 changed them)."""
+        if len(flat) == 0:
+            return
+        self._sums.refresh(flat, self._leaf_weights)
+        if self.real_split == "per-goal":
+            flat = np.unique(flat)
+            joins = flat[self._leaf_weights(flat, [REAL])[:, 0] > 0]
+            for goal in np.unique(self.goal_of.reshape(-1)[joins]):
+                pool = self._goal_pools[goal]
+                new = np.setdiff1d(joins[self.goal_of.reshape(-1)[joins] == goal], pool)
+                self._goal_pools[goal] = np.insert(pool, np.searchsorted(pool, new), new)
+
+    def _leave_goal_pools(self, flat: np.ndarray) -> None:
+        """Take the flat indices ``flat`` out of their goals' pools (before they are overwritten)."""
+        if self.real_split != "per-goal" or len(flat) == 0:
+            return
+        goals = self.goal_of.reshape(-1)[flat]
+        for goal in np.unique(goals[goals >= 0]):
+            pool = self._goal_pools[goal]
+            self._goal_pools[goal] = pool[~np.isin(pool, flat[goals == goal])]
+
+    def _goal_id(self, goal: np.ndarray) -> int:
+        """The number of the desired goal ``goal`` (exact equality; a new goal gets the next)."""
+        key = (np.asarray(goal) + 0).tobytes()  # + 0 makes -0.0 the same goal as 0.0
+        if key not in self._goal_ids:
+            self._goal_ids[key] = len(self.goals)
+            self.goals.append(np.array(goal))
+            self._goal_pools.append(np.zeros(0, np.int64))
+        return self._goal_ids[key]
 
     def _met_own_goal(self, next_obs: dict[str, np.ndarray], reward: np.ndarray,
                       infos: list[dict[str, Any]]) -> np.ndarray:
@@ -132,6 +287,7 @@ class OYMBReplayBuffer(HerReplayBuffer):
         super()._compute_episode_length(env_idx)
         episode = np.arange(start, end) % self.buffer_size
         self.relabel_successes[episode, env_idx] = self._count_relabel_successes(episode, env_idx)
+        self._refresh(episode * self.n_envs + env_idx)
 
     def _count_relabel_successes(self, episode: np.ndarray, env_idx: int) -> np.ndarray:
         """Per transition of ``episode`` (its slots, in order), how many of its candidate goals
@@ -176,40 +332,73 @@ class OYMBReplayBuffer(HerReplayBuffer):
 
     # ---- sampling ------------------------------------------------------------------------
 
-    def _pools(self) -> tuple[np.ndarray, np.ndarray]:
-        """Flat (slot, env) indices of the real successes, and each slot's count of relabelled
-        successes, among the transitions that may be sampled: those of finished episodes not
-        yet overwritten."""
-        valid = self.ep_length > 0
-        return np.flatnonzero(self.real_success & valid), (self.relabel_successes * valid).reshape(-1)
-
     def pool_sizes(self) -> tuple[int, int]:
         """(real successes, relabelled successes) that may be sampled; a relabelled success
         counts once per goal."""
-        real_pool, weights = self._pools()
-        return len(real_pool), int(weights.sum())
+        _, real, relabelled = (int(total) for total in self._sums.totals())
+        return real, relabelled
+
+    def goal_pool_sizes(self) -> tuple[int, ...]:
+        """With ``real_split="per-goal"``: the real successes that may be sampled, per goal (in
+        the order of ``goals``)."""
+        return tuple(len(pool) for pool in self._goal_pools)
 
     def sample(self, batch_size: int, env: VecNormalize | None = None) -> DictReplayBufferSamples:  # type: ignore[override]
-        real_pool, weights = self._pools()
-        relabelled_pool = np.flatnonzero(weights)
-        counts = box(batch_size, self.lam, len(real_pool), int(weights.sum()))
+        real_pool, relabelled_pool = self.pool_sizes()
+        counts = box(batch_size, self.lam, real_pool, relabelled_pool)
         shape = self.ep_length.shape
         parts, self.last_indices = [], {}
+        if self.real_split == "per-goal":
+            flat, per_goal = self._draw_real_per_goal(counts.real)
+            counts = replace(counts, real_per_goal=per_goal)
+        elif counts.real:
+            picks = np.random.randint(0, real_pool, size=counts.real)  # as np.random.choice draws
+            flat = self._sums.select(REAL, picks, self._leaf_weights)
         if counts.real:
-            slots, envs = np.unravel_index(np.random.choice(real_pool, counts.real), shape)
+            slots, envs = np.unravel_index(flat, shape)
             self.last_indices["real"] = (slots, envs)
             parts.append(self._get_real_samples(slots, envs, env))
         if counts.relabelled:
-            cumulative = np.cumsum(weights[relabelled_pool])
-            picks = np.searchsorted(cumulative, np.random.random(counts.relabelled) * cumulative[-1], "right")
-            slots, envs = np.unravel_index(relabelled_pool[picks], shape)
+            targets = np.random.random(counts.relabelled) * relabelled_pool
+            slots, envs = np.unravel_index(self._sums.select(RELABELLED, targets, self._leaf_weights), shape)
             goal_slots = self._successful_goal_slots(slots, envs)
             self.last_indices["relabelled"] = (slots, envs, goal_slots)
             parts.append(self._get_relabelled_samples(slots, envs, goal_slots, env))
         if counts.rest:
-            parts.append(super().sample(counts.rest, env))
+            parts.append(self._her_sample(counts.rest, env))
         self.last_composition = counts
         return concatenate(parts)
+
+    def _draw_real_per_goal(self, n_real: int) -> tuple[np.ndarray, tuple[int, ...]]:
+        """``n_real`` real successes split equally across the goals that have any (a remainder
+        one each to the first such goals in goal order), each goal's share drawn uniformly from
+        its own: the flat indices, goal after goal, and each goal's count."""
+        sizes = self.goal_pool_sizes()
+        active = [goal for goal, size in enumerate(sizes) if size]
+        shares = [0] * len(sizes)
+        if n_real:
+            each, remainder = divmod(n_real, len(active))
+            for rank, goal in enumerate(active):
+                shares[goal] = each + (rank < remainder)
+        flat = [self._goal_pools[goal][np.random.randint(0, sizes[goal], size=share)]
+                for goal, share in enumerate(shares) if share]
+        return (np.concatenate(flat) if flat else np.zeros(0, np.int64)), tuple(shares)
+
+    def _her_sample(self, batch_size: int, env: VecNormalize | None) -> DictReplayBufferSamples:
+        """``HerReplayBuffer.sample(batch_size, env)``, the same random calls and the same batch,
+        drawing from the kept pool of valid transitions instead of scanning ``ep_length``."""
+        n_valid = int(self._sums.totals()[VALID])
+        if not n_valid:
+            raise RuntimeError(
+                "Unable to sample before the end of the first episode. We recommend choosing a value "
+                "for learning_starts that is greater than the maximum number of timesteps in the environment."
+            )
+        flat = self._sums.select(VALID, np.random.randint(0, n_valid, size=batch_size), self._leaf_weights)
+        slots, envs = np.unravel_index(flat, self.ep_length.shape)
+        n_virtual = int(self.her_ratio * batch_size)
+        real = self._get_real_samples(slots[n_virtual:], envs[n_virtual:], env)
+        virtual = self._get_virtual_samples(slots[:n_virtual], envs[:n_virtual], env)
+        return concatenate([real, virtual])
 
     def _successful_goal_slots(self, slots: np.ndarray, envs: np.ndarray) -> np.ndarray:
         """For each transition, one goal it meets among its candidates, uniformly."""

@@ -1,6 +1,8 @@
 """OYMBReplayBuffer as a drop-in for Stable-Baselines3's HerReplayBuffer: every algorithm and
 setting HER works with, the box's composition, its pools' bookkeeping, saving and loading."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch as th
@@ -11,7 +13,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.envs import BitFlippingEnv
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-from oymb.sb3 import Composition, OYMBReplayBuffer, box
+from oymb.sb3 import REAL_SPLITS, Composition, OYMBReplayBuffer, box
 
 N_BITS = 4
 SMALL = dict(policy_kwargs=dict(net_arch=[32]), learning_starts=40, batch_size=16, buffer_size=1000,
@@ -21,6 +23,19 @@ SMALL = dict(policy_kwargs=dict(net_arch=[32]), learning_starts=40, batch_size=1
 def bit_flipping(n_envs=1, continuous=False, image=False, vec_env_cls=None):
     return make_vec_env(lambda: BitFlippingEnv(n_bits=N_BITS, continuous=continuous, image_obs_space=image,
                                                max_steps=N_BITS), n_envs, vec_env_cls=vec_env_cls)
+
+
+GOALS = np.array([[1, 1, 1, 1], [0, 0, 0, 0], [1, 0, 1, 0]])
+
+
+class MultiGoalBitFlipping(BitFlippingEnv):
+    """BitFlippingEnv whose desired goal is one of GOALS, drawn at each reset."""
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed, options=options)
+        goal = GOALS[self._obs_space.np_random.integers(len(GOALS))]
+        self.desired_goal = goal.astype(self.desired_goal.dtype)
+        return self._get_obs(), {}
 
 
 def model(algo, env, **buffer_kwargs):
@@ -238,3 +253,229 @@ def test_dqn_with_oymb_solves_bit_flipping_with_ten_bits():
                   buffer_size=int(1e5))
     trained.learn(total_timesteps=5000)
     assert np.mean(trained.ep_success_buffer) > 0.90
+
+
+# ---- the kept pools against a scan ----------------------------------------------------------
+
+
+def scanned_pools(buffer):
+    """The pools as the buffer computed them before they were kept: a scan of every slot."""
+    valid = buffer.ep_length > 0
+    return np.flatnonzero(buffer.real_success & valid), (buffer.relabel_successes * valid).reshape(-1)
+
+
+def reference_sample(buffer, batch_size):
+    """``OYMBReplayBuffer.sample`` as it was when it scanned the buffer on every call (the rest
+    from ``HerReplayBuffer.sample`` itself): the batch and the drawn (slot, env) indices."""
+    from oymb.sb3 import concatenate
+
+    real_pool, weights = scanned_pools(buffer)
+    relabelled_pool = np.flatnonzero(weights)
+    counts = box(batch_size, buffer.lam, len(real_pool), int(weights.sum()))
+    shape, parts, indices = buffer.ep_length.shape, [], {}
+    if counts.real:
+        slots, envs = np.unravel_index(np.random.choice(real_pool, counts.real), shape)
+        indices["real"] = (slots, envs)
+        parts.append(buffer._get_real_samples(slots, envs))
+    if counts.relabelled:
+        cumulative = np.cumsum(weights[relabelled_pool])
+        picks = np.searchsorted(cumulative, np.random.random(counts.relabelled) * cumulative[-1], "right")
+        slots, envs = np.unravel_index(relabelled_pool[picks], shape)
+        goal_slots = buffer._successful_goal_slots(slots, envs)
+        indices["relabelled"] = (slots, envs, goal_slots)
+        parts.append(buffer._get_relabelled_samples(slots, envs, goal_slots, None))
+    if counts.rest:
+        parts.append(HerReplayBuffer.sample(buffer, counts.rest))
+    return concatenate(parts), indices, counts
+
+
+def assert_samples_as_the_scan(buffer, batch_size, seed):
+    np.random.seed(seed)
+    expected, indices, counts = reference_sample(buffer, batch_size)
+    after_reference = np.random.random()
+    np.random.seed(seed)
+    got = buffer.sample(batch_size)
+    assert np.random.random() == after_reference  # the same random calls
+    if buffer.real_split == "per-goal":  # one goal (BitFlippingEnv): the whole real part is its
+        counts = replace(counts, real_per_goal=(counts.real,) if buffer.goals else ())
+    assert buffer.last_composition == counts
+    assert indices.keys() == buffer.last_indices.keys()
+    for key, arrays in indices.items():
+        for a, b in zip(arrays, buffer.last_indices[key], strict=True):
+            np.testing.assert_array_equal(a, b)
+    for field in ("actions", "rewards", "dones"):
+        assert th.equal(getattr(expected, field), getattr(got, field))
+    for key in expected.observations:
+        assert th.equal(expected.observations[key], got.observations[key])
+        assert th.equal(expected.next_observations[key], got.next_observations[key])
+
+
+def assert_pools_as_the_scan(buffer):
+    real_pool, weights = scanned_pools(buffer)
+    assert buffer.pool_sizes() == (len(real_pool), int(weights.sum()))
+    rebuilt = OYMBReplayBuffer.__new__(OYMBReplayBuffer)
+    state = {k: v for k, v in buffer.__getstate__().items() if k != "_sums"}
+    rebuilt.__setstate__(state)  # a buffer pickled before the pools were kept: one full scan
+    np.testing.assert_array_equal(buffer._sums.cumulative, rebuilt._sums.cumulative)
+    for goal, pool in enumerate(buffer._goal_pools):  # per-goal: each goal's drawable real successes
+        np.testing.assert_array_equal(pool, real_pool[buffer.goal_of.reshape(-1)[real_pool] == goal])
+    assert sum(buffer.goal_pool_sizes()) == (len(real_pool) if buffer.real_split == "per-goal" else 0)
+
+
+@pytest.mark.parametrize("real_split", ["pooled", "per-goal"])  # one goal: per-goal draws as pooled
+@pytest.mark.parametrize("strategy", ["final", "future", "episode"])
+def test_kept_pools_sample_exactly_as_the_scan_across_wrap_around_and_reloads(strategy, real_split):
+    import pickle
+
+    env = bit_flipping(2)
+    buffer = OYMBReplayBuffer(30, env.observation_space, env.action_space, env, n_envs=2,
+                              goal_selection_strategy=strategy, lam=0.5, device="cpu", real_split=real_split)
+    rng = np.random.default_rng(0)
+    env.seed(0)
+    obs = env.reset()
+    for step in range(150):  # five times round the buffer, episodes of 1 to 4 steps across its end
+        action = rng.integers(N_BITS, size=2)
+        next_obs, reward, done, infos = env.step(action)
+        stored_next = {k: v.copy() for k, v in next_obs.items()}
+        for i in np.flatnonzero(done):
+            for k in stored_next:
+                stored_next[k][i] = infos[i]["terminal_observation"][k]
+        buffer.add(obs, stored_next, action, reward, done, infos)
+        obs = next_obs
+        assert_pools_as_the_scan(buffer)
+        if step % 5 == 4 and (buffer.ep_length > 0).any():
+            assert_samples_as_the_scan(buffer, 32, seed=step)
+    assert buffer.full
+    for truncate in (False, True):  # as save_replay_buffer / load_replay_buffer do
+        loaded = pickle.loads(pickle.dumps(buffer))
+        loaded.set_env(env)
+        if truncate:
+            with pytest.warns(UserWarning, match="truncated"):
+                loaded.truncate_last_trajectory()
+        assert_pools_as_the_scan(loaded)
+        for seed in range(3):
+            assert_samples_as_the_scan(loaded, 48, seed=seed)
+    env.close()
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    episodes=st.lists(st.tuples(st.integers(0, 1), st.integers(1, 6), st.booleans()), min_size=1,
+                      max_size=30),
+    capacity=st.integers(8, 40),
+    lam=st.floats(0, 1),
+    batch=st.integers(2, 64),
+    strategy=st.sampled_from(["final", "future", "episode"]),
+    goals=st.lists(st.sampled_from(range(len(GOALS))), min_size=30, max_size=30),
+    real_split=st.sampled_from(["pooled", "per-goal"]),
+)
+def test_kept_pools_sample_as_the_scan_for_any_episodes_of_two_environments(
+    episodes, capacity, lam, batch, strategy, goals, real_split
+):
+    env = DummyVecEnv([lambda: BitFlippingEnv(n_bits=N_BITS, max_steps=10)] * 2)
+    buffer = OYMBReplayBuffer(capacity, env.observation_space, env.action_space, env, n_envs=2,
+                              goal_selection_strategy=strategy, lam=lam, device="cpu", real_split=real_split)
+    add_episodes(buffer, episodes, GOALS[goals] if real_split == "per-goal" else None)
+    assert_pools_as_the_scan(buffer)
+    if (buffer.ep_length > 0).any() and real_split == "pooled":
+        assert_samples_as_the_scan(buffer, batch, seed=batch)
+
+
+def add_episodes(buffer, episodes, goals=None):
+    """Episodes (env, length, reaches its goal) added step by step, the other environment idle
+    in a running episode that never ends; episode i's desired goal is ``goals[i]`` (all ones by
+    default) and a reaching episode ends at it."""
+    n_envs = buffer.n_envs
+    state = np.zeros((n_envs, N_BITS))
+    for i, (env_idx, length, reaches) in enumerate(episodes):
+        goal = np.ones(N_BITS) if goals is None else np.asarray(goals[i], float)
+        for step in range(length):
+            last = step == length - 1
+            nxt = state.copy()
+            nxt[env_idx] = 1 - goal  # one bit short of the goal's complement: never the goal
+            nxt[env_idx, step % N_BITS] = goal[step % N_BITS]
+            if last and reaches:
+                nxt[env_idx] = goal
+            desired = np.tile(goal, (n_envs, 1))
+            success = [bool((nxt[e] == goal).all()) and e == env_idx for e in range(n_envs)]
+            done = np.arange(n_envs) == env_idx
+            done &= last
+            buffer.add({"observation": state, "achieved_goal": state, "desired_goal": desired},
+                       {"observation": nxt, "achieved_goal": nxt, "desired_goal": desired},
+                       np.zeros((n_envs, 1)), np.where(success, 0.0, -1.0), done,
+                       [{"is_success": s} for s in success])
+            state = nxt
+
+
+# ---- the real share split per goal ----------------------------------------------------------
+
+def equal_split(n, pool_sizes):
+    """n split equally across the goals with a nonempty pool, one more each for the first n mod
+    (such goals) of them in goal order; 0 for the others."""
+    active = [size > 0 for size in pool_sizes]
+    each, remainder = divmod(n, sum(active))
+    ranks = np.cumsum(active) - 1
+    return tuple(int(each + (rank < remainder)) * a for rank, a in zip(ranks, active, strict=True))
+
+
+def test_a_bad_real_split_is_refused_in_one_line():
+    env = bit_flipping()
+    with pytest.raises(ValueError, match=r"^real_split must be one of 'pooled', 'per-goal', got 'by-goal'$"):
+        OYMBReplayBuffer(100, env.observation_space, env.action_space, env, real_split="by-goal")
+
+
+def test_per_goal_split_shares_the_real_part_equally_across_goals_in_sb3_training():
+    env = make_vec_env(lambda: MultiGoalBitFlipping(n_bits=N_BITS, max_steps=N_BITS), 2)
+    trained = model(DQN, env, goal_selection_strategy="future", real_split="per-goal")
+    trained.learn(300)
+    buffer = trained.replay_buffer
+    sizes = buffer.goal_pool_sizes()
+    assert len(sizes) == 3 and min(sizes) > 0 and sum(sizes) == buffer.pool_sizes()[0]
+    assert sorted(map(tuple, buffer.goals)) == sorted(map(tuple, GOALS))
+    buffer.lam = 1.0
+    buffer.sample(32)
+    composition = buffer.last_composition
+    assert composition.real == min(32, sum(sizes)) > 3
+    assert composition.real_per_goal == equal_split(composition.real, sizes)
+    slots, envs = buffer.last_indices["real"]
+    drawn = buffer.next_observations["desired_goal"][slots, envs]
+    expected = np.repeat(np.array(buffer.goals), composition.real_per_goal, axis=0)
+    np.testing.assert_array_equal(drawn, expected)  # goal after goal, each from its own successes
+    assert buffer.real_success[slots, envs].all()
+    env.close()
+
+
+@pytest.mark.parametrize("reaches", [(12, 3, 0), (1, 40, 5), (4, 4, 1)], ids=str)
+def test_per_goal_split_is_equal_whatever_the_pools_sizes(reaches):
+    env = DummyVecEnv([lambda: MultiGoalBitFlipping(n_bits=N_BITS, max_steps=10)])
+    buffer = OYMBReplayBuffer(400, env.observation_space, env.action_space, env,
+                              goal_selection_strategy="final", lam=0.5, real_split="per-goal")
+    episodes = [(goal, i < n) for goal, n in enumerate(reaches) for i in range(n + 2)]  # and 2 misses each
+    np.random.default_rng(0).shuffle(episodes)
+    add_episodes(buffer, [(0, 3, reached) for _, reached in episodes], GOALS[[goal for goal, _ in episodes]])
+    real = sum(reaches)
+    assert buffer.pool_sizes()[0] == real
+    assert sorted(buffer.goal_pool_sizes()) == sorted(n for n in reaches if n)
+    for batch in (20, 33, 64):
+        buffer.sample(batch)
+        composition = buffer.last_composition
+        assert composition.real == min(round(batch * 0.5), real)
+        assert composition.real_per_goal == equal_split(composition.real, buffer.goal_pool_sizes())
+
+
+def test_per_goal_split_with_one_goal_draws_what_the_pooled_draw_draws():
+    env = bit_flipping(2)
+    buffers = [OYMBReplayBuffer(60, env.observation_space, env.action_space, env, n_envs=2, lam=0.75,
+                                goal_selection_strategy="future", real_split=split) for split in REAL_SPLITS]
+    for buffer in buffers:
+        fill(buffer, env, steps=100, seed=5)
+    assert buffers[1].goal_pool_sizes() == (buffers[0].pool_sizes()[0],)
+    for seed in range(3):
+        np.random.seed(seed)
+        pooled = buffers[0].sample(32)
+        np.random.seed(seed)
+        per_goal = buffers[1].sample(32)
+        assert buffers[1].last_composition.real_per_goal == (buffers[0].last_composition.real,)
+        assert th.equal(pooled.observations["observation"], per_goal.observations["observation"])
+        assert th.equal(pooled.rewards, per_goal.rewards)
+    env.close()
