@@ -77,23 +77,3 @@ def test_a_module_the_trainer_starts_importing_joins_the_fingerprint(tmp_path):
     edit(copy / "oymb" / "trainer.py", "from oymb.buffer import",
          "import oymb.plots  # noqa\nfrom oymb.buffer import")
     assert fingerprint(copy) != before
-
-
-def test_touching_plots_rebuilds_only_the_figure_and_report_notebooks(tmp_path):
-    tree = tmp_path / "tree"
-    for name in ("Makefile", "pyproject.toml", "oymb", "notebooks", "studies", "data/notebooks"):
-        source, target = ROOT / name, tree / name
-        target.parent.mkdir(parents=True, exist_ok=True)
-        (shutil.copytree if source.is_dir() else shutil.copy)(source, target)
-    old, new = time.time() - 3600, time.time()
-    for path in tree.rglob("*"):  # everything built after its sources, as in a finished reproduction
-        stamp = new if path.is_relative_to(tree / "data") else old
-        os.utime(path, (stamp, stamp))
-    result = subprocess.run(["make", "-n", "-W", "oymb/plots.py", "reproduce", f"VENV={ROOT / '.venv'}"],
-                            cwd=tree, capture_output=True, text=True, check=True)
-    built = sorted(line.split()[line.split().index("-k") + 3] for line in result.stdout.splitlines()
-                   if "papermill" in line)
-    assert built == [f"data/notebooks/{n}.ipynb" for n in ("figure1", "report", "robo")]
-    nothing = subprocess.run(["make", "-n", "reproduce", f"VENV={ROOT / '.venv'}"], cwd=tree,
-                             capture_output=True, text=True, check=True)
-    assert "papermill" not in nothing.stdout

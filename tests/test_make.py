@@ -155,3 +155,10 @@ def test_a_job_that_does_not_write_what_it_declares_fails(tmp_path):
     freshness.record(stamp)
     assert freshness.check(stamp, [], [str(tmp_path / "out.csv")], ["-p", "x", "1"]) is None
     assert stamp.stat().st_mtime == 0  # current
+
+
+def test_touching_plots_reruns_only_the_notebooks_that_draw(built):
+    plots = built.dir / "oymb" / "plots.py"
+    plots.write_text(plots.read_text().replace('ylabel="cumulative real-goal successes"', 'ylabel="so far"'))
+    said, ran = built.make()
+    assert ran == {"figure1", "robo", "report"}, said
