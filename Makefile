@@ -110,10 +110,13 @@ study: | $(STAMP)
 	$(PY) -m oymb study studies/beyond.toml --out data/study $(STUDY_ARGS)
 	$(MAKE) data/notebooks/study.ipynb
 
-data/notebooks/study.ipynb: notebooks/study.ipynb studies/beyond.toml oymb/study_report.py \
-		$(ANALYSIS_SOURCES) | $(STAMP)
-	mkdir -p data/notebooks
-	$(PAPERMILL) $< $@ -p root data -p study studies/beyond.toml -p out data/study
+# the study's notebook is a job like the others: it reruns only when a cell, the study file or
+# the analysis code changed (a fresh clone renders nothing)
+STUDY_WRITES := $(foreach f,forest lambda epsilon_horizon future lunarlander_definitions,figures/study_$(f).png) \
+	$(foreach t,verdicts epsilon_horizon lambda future time,tables/study_$(t).csv tables/study_$(t).md)
+$(eval $(call job,data,study,notebooks/study.ipynb,studies/beyond.toml oymb/study_report.py oymb/study.py \
+	$(ANALYSIS_SOURCES) $(sort $(wildcard data/study/*/*.csv.gz data/study/*/*.json)),$(STUDY_WRITES),\
+	-p root data -p study studies/beyond.toml -p out data/study))
 
 .PHONY: data/all build/smoke/all
 

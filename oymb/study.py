@@ -224,9 +224,9 @@ def connect(address: str | None) -> None:
         return
     if address or os.environ.get("RAY_ADDRESS"):
         ray.init(address=address, log_to_driver=False)
-    else:
+    else:  # "local": a new instance of our own, even where other Ray instances run on this machine
         os.environ.update(LOCAL_ONLY)
-        ray.init(include_dashboard=False, log_to_driver=False)
+        ray.init(address="local", include_dashboard=False, log_to_driver=False)
 
 
 def run_study(path: Path | str, out: Path | str, address: str | None = None, chunk_runs: int = 10,
