@@ -27,7 +27,7 @@ CLAIMS: dict[str, Claim] = {
     "lunarlander": Claim("nearly twice as often", "factor", 1.8),
     "mountaincar": Claim("at least as well", "non-inferior"),
     "robo-easy": Claim("over twice as often", "factor", 2.0),
-    "robo-medium": Claim("at least as well", "non-inferior"),
+    "robo-medium": Claim("at least as well; HER-only diverges", "non-inferior"),
     "robo-hard": Claim("over four times as often; HER-only diverges", "factor", 4.0),
 }
 """The paper's claim for each of its five tasks (HER + OYMB against HER after training)."""
