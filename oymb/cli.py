@@ -127,13 +127,15 @@ def build_parser() -> Parser:
                    help="replace results or a checkpoint in --out from another config or code")
     s = commands.add_parser(
         "study", help="run a study file's cells of tasks x settings x seeds on Ray",
-        description="Run every cell of a study file (TOML) as lockstep jobs on Ray: on this machine "
-        "by default, on a cluster with --address. Re-running the same command skips finished jobs.",
+        description="Run every cell of a study file (TOML) as jobs on Ray: lockstep jobs, or one "
+        "Stable-Baselines3 run per job for a cell with runner = \"sb3\"; on this machine by default, "
+        "on a cluster with --address. Re-running the same command skips finished jobs.",
     )
     s.add_argument("file", type=Path, help="the study file, e.g. studies/smoke.toml")
     s.add_argument("--out", type=Path, default=Path("study"), help="output folder (default study/)")
     s.add_argument("--address", help="a Ray cluster to join (default: RAY_ADDRESS, else start Ray here)")
-    s.add_argument("--chunk-runs", type=positive_int, default=10, help="runs per job (default 10)")
+    s.add_argument("--chunk-runs", type=positive_int, default=10,
+                   help="runs per lockstep job (default 10; an SB3 job is one run)")
     return parser
 
 

@@ -1,4 +1,7 @@
-"""A training job with files: results, checkpoints, resume, one writer, signals.
+"""A lockstep training job with files: results, checkpoints, resume, one writer, signals.
+
+Its identity (config and code fingerprint: when saved results or a checkpoint are reused) is
+the jobs layer's, ``oymb.jobs``, which a study's jobs share.
 
 ``train(config, out)`` writes ``<out>/<task>.csv`` and ``<out>/<task>.json`` when, and only when,
 every run has finished. While it trains it checkpoints into ``<out>/.<task>.checkpoint/`` every
@@ -8,7 +11,6 @@ every run has finished. While it trains it checkpoints into ``<out>/.<task>.chec
 
 from __future__ import annotations
 
-import json
 import os
 import resource
 import signal
@@ -24,8 +26,9 @@ from tqdm.auto import tqdm
 
 from oymb.checkpoint import CheckpointError, Checkpoints
 from oymb.config import TrainConfig
+from oymb.jobs import identity, same_job
 from oymb.lock import FolderLock, LockedError
-from oymb.provenance import code_fingerprint, provenance
+from oymb.provenance import provenance
 from oymb.result_files import ResultError, read_verified_csv, write_result
 from oymb.trainer import LockstepTrainer
 
@@ -50,12 +53,6 @@ def result_paths(out: Path, task: str) -> tuple[Path, Path]:
     return out / f"{task}.csv", out / f"{task}.json"
 
 
-def identity(config: TrainConfig) -> dict:
-    """What a checkpoint or result must match to be reused."""
-    same = {"config": config.to_dict(), "code_fingerprint": code_fingerprint()}
-    return json.loads(json.dumps(same))  # as it reads back from a file
-
-
 def check_out_dir(out: Path) -> None:
     """Create ``out`` if needed and make sure files can be written in it."""
     try:
@@ -74,13 +71,9 @@ def finished_results(config: TrainConfig, out: Path, replace_stale: bool) -> pd.
     JSON, are an error unless ``replace_stale`` (then they stay until new results replace them).
     """
     csv, meta = result_paths(out, config.task)
-    if not meta.exists():
+    same = same_job(meta, config)
+    if same is None:
         return None
-    try:
-        saved = json.loads(meta.read_text())
-        same = {k: saved.get(k) for k in ("config", "code_fingerprint")} == identity(config)
-    except (OSError, ValueError, AttributeError):
-        same = False
     if same:
         try:
             return read_verified_csv(csv, meta)

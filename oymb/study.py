@@ -1,16 +1,19 @@
-"""Studies: cells of tasks x settings x seeds in a TOML file, run as lockstep jobs on Ray.
+"""Studies: cells of tasks x settings x seeds in a TOML file, run as jobs on Ray.
 
-A study file names its cells (README.md, "Running a study on a cluster", shows one). Each
-variant of a cell is an *arm*: the variant with the settings it depends on (a HER arm does not
-depend on lambda's schedule). Cells that share an arm share its runs, so a HER baseline is
-trained once for every cell that compares against it. Every arm's runs are split into jobs of
-at most ``chunk_runs`` runs, each a Ray task with one CPU and one torch thread, in a fresh
-worker process. Without an address Ray starts on this machine, listening on loopback only;
-with one (``--address`` or ``RAY_ADDRESS``) it joins that cluster. Jobs send their rows back to
-the driver, which writes each finished job under ``<out>/jobs/<arm>/`` and each complete cell
-as ``<out>/<cell>/<cell>.csv.gz`` and ``.json``, all atomically; running the same command again
-skips what is finished. Ray retries a job whose worker or node dies; a run's rows do not
-depend on its job, so the retry gives the same rows.
+A study file names its cells (README.md, "Running a study on a cluster", shows one). A cell is
+a lockstep cell (a task of the task table, ``TrainConfig``'s settings) or, with ``runner =
+"sb3"``, a Stable-Baselines3 cell (``oymb.sb3_runner.SB3Config``); ``oymb.jobs`` holds what the
+two runners differ in. Each variant of a cell is an *arm*: the variant with the settings it
+depends on (a HER arm does not depend on lambda's schedule). Cells that share an arm share its
+runs, so a HER baseline is trained once for every cell that compares against it. Every arm's
+runs are split into jobs of at most ``chunk_runs`` runs (one run per SB3 job), each a Ray task
+with one CPU and one torch thread, in a fresh worker process. Without an address Ray starts on
+this machine, listening on loopback only; with one (``--address`` or ``RAY_ADDRESS``) it joins
+that cluster. Jobs send their rows back to the driver, which writes each finished job under
+``<out>/jobs/<arm>/`` and each complete cell as ``<out>/<cell>/<cell>.csv.gz`` and ``.json``,
+all atomically; running the same command again skips what is finished. Ray retries a job
+whose worker or node dies; a run's rows do not depend on its job, so the retry gives the same
+rows.
 """
 
 from __future__ import annotations
@@ -19,8 +22,6 @@ import hashlib
 import json
 import os
 import re
-import resource
-import socket
 import time
 import tomllib
 from dataclasses import dataclass
@@ -29,14 +30,14 @@ from pathlib import Path
 import pandas as pd
 from tqdm.auto import tqdm
 
-from oymb.config import ResolvedConfig, TrainConfig, replace_config, settings
+from oymb.jobs import RUNNERS, Job, identity, run_job, runner_of, same_job
 from oymb.lock import FolderLock
-from oymb.provenance import code_fingerprint, provenance
-from oymb.result_files import csv_bytes, read_verified_csv, write_json, write_result
+from oymb.provenance import provenance
+from oymb.result_files import read_verified_csv, write_json, write_result
 
-CELL_KEYS = {s.name for s in settings() if s.study}
-"""What a cell may set (every ``TrainConfig`` setting but ``first_run``); everything else takes
-the task table's value."""
+CELL_KEYS = RUNNERS["lockstep"].keys
+"""What a lockstep cell may set (every ``TrainConfig`` setting but ``first_run``); everything
+else takes the task table's value."""
 CELL_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 LOCAL_ONLY = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
 """Environment for an embedded Ray instance: with it Ray binds 127.0.0.1, not the network."""
@@ -51,40 +52,24 @@ class StudyError(Exception):
 @dataclass(frozen=True)
 class Cell:
     name: str
-    config: TrainConfig
-    """The cell's whole job, resolved."""
+    config: object
+    """The cell's whole job, resolved: a ``TrainConfig`` or an ``SB3Config``."""
 
     @property
-    def arms(self) -> list[TrainConfig]:
-        return [arm_config(self.config, variant) for variant in self.config.variants]
+    def runner(self) -> str:
+        return runner_of(self.config).name
+
+    @property
+    def arms(self) -> list:
+        return [runner_of(self.config).arm(self.config, variant) for variant in self.config.variants]
 
 
-def arm_config(config: ResolvedConfig, variant: str) -> ResolvedConfig:
-    """``variant``'s part of ``config``, from run 0, with the settings it ignores at their defaults
-    (HER samples uniformly, so its runs do not depend on lambda's schedule)."""
-    return replace_config(config.for_variant(variant), first_run=0)
-
-
-def arm_name(arm: TrainConfig) -> str:
-    """A folder name for the arm: task, variant and a hash of its settings (runs excluded)."""
+def arm_name(arm) -> str:
+    """A folder name for the arm: task (or algorithm and env), variant and a hash of its
+    settings (runs excluded)."""
     settings = json.dumps({**arm.to_dict(), "runs": None}, sort_keys=True, default=list)
-    return f"{arm.task}-{arm.variants[0]}-{hashlib.sha256(settings.encode()).hexdigest()[:10]}"
-
-
-@dataclass(frozen=True)
-class Job:
-    arm: str
-    config: TrainConfig
-    """One chunk of the arm's runs."""
-
-    @property
-    def name(self) -> str:
-        return f"runs-{self.config.first_run:04d}-{self.config.first_run + self.config.runs - 1:04d}"
-
-    @property
-    def cost(self) -> int:
-        """The most agent-steps the job can take (every episode to its time limit)."""
-        return self.config.runs * self.config.episodes * self.config.spec.episode_length
+    label = runner_of(arm).label(arm)
+    return f"{label}-{arm.variants[0]}-{hashlib.sha256(settings.encode()).hexdigest()[:10]}"
 
 
 def load_study(path: Path | str) -> list[Cell]:
@@ -114,33 +99,29 @@ def load_study(path: Path | str) -> list[Cell]:
         if not isinstance(spec, dict):
             raise StudyError(f"{where} must be a table of settings")
         spec = {**defaults, **spec}
-        bad = set(spec) - CELL_KEYS
-        if bad:
-            raise StudyError(f"{where}: unknown key {sorted(bad)[0]!r}; expected one of {sorted(CELL_KEYS)}")
-        if "task" not in spec:
-            raise StudyError(f"{where}: no task")
-        if "variants" in spec:
-            if not isinstance(spec["variants"], list):
-                raise StudyError(f"{where}: variants must be a list, got {spec['variants']!r}")
-            spec["variants"] = tuple(spec["variants"])
+        runner = spec.pop("runner", "lockstep")
+        if runner not in RUNNERS:
+            raise StudyError(f"{where}: unknown runner {runner!r}; expected one of {sorted(RUNNERS)}")
         try:
-            config = TrainConfig(**spec).resolve()
+            config = RUNNERS[runner].from_spec(spec)
         except (ValueError, TypeError) as e:
             raise StudyError(f"{where}: {e}") from None
         found.append(Cell(name, config))
     return found
 
 
-def split(arm: TrainConfig, runs: int, chunk_runs: int) -> list[Job]:
-    """Runs 0 .. runs - 1 of ``arm`` in jobs of at most ``chunk_runs`` runs, each seeded as in the
-    whole (so arms needing different numbers of runs share their first jobs)."""
-    return [Job(arm_name(arm), replace_config(arm, first_run=first, runs=min(chunk_runs, runs - first)))
-            for first in range(0, runs, chunk_runs)]
+def split(arm, runs: int, chunk_runs: int) -> list[Job]:
+    """Runs 0 .. runs - 1 of ``arm`` in jobs of at most ``chunk_runs`` runs (one for SB3), each
+    seeded as in the whole (so arms needing different numbers of runs share their first jobs)."""
+    runner = runner_of(arm)
+    chunk = runner.chunk(chunk_runs)
+    return [Job(arm_name(arm), runner.job(arm, first, min(chunk, runs - first)))
+            for first in range(0, runs, chunk)]
 
 
 def plan(cells: list[Cell], chunk_runs: int) -> dict[str, list[Job]]:
     """Each arm's jobs: enough runs for the cell that needs the most of it."""
-    arms: dict[str, tuple[TrainConfig, int]] = {}
+    arms: dict[str, tuple[object, int]] = {}
     for cell in cells:
         for arm in cell.arms:
             name = arm_name(arm)
@@ -148,39 +129,12 @@ def plan(cells: list[Cell], chunk_runs: int) -> dict[str, list[Job]]:
     return {name: split(arm, runs, chunk_runs) for name, (arm, runs) in arms.items()}
 
 
-def run_job(config: dict) -> dict:
-    """Train one job (a Ray task's body): its CSV bytes, where it ran, its time and peak memory."""
-    import torch
-
-    from oymb.trainer import LockstepTrainer
-
-    torch.set_num_threads(1)
-    started = time.monotonic()
-    trainer = LockstepTrainer(TrainConfig(**{**config, "variants": tuple(config["variants"])}))
-    try:
-        frame = trainer.run()
-    finally:
-        trainer.close()
-    import ray
-
-    node = ray.get_runtime_context().get_node_id() if ray.is_initialized() else "local"
-    return {"csv": csv_bytes(frame), "host": socket.gethostname(), "node": node,
-            "wall_time_s": round(time.monotonic() - started, 2), "agent_steps": int(frame.steps.sum()),
-            "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
-            "code_fingerprint": code_fingerprint()}
-
-
-def identity(config: TrainConfig) -> dict:
-    """What a saved job or cell must match to be reused: its config and the training code."""
-    return json.loads(json.dumps({"config": config.to_dict(), "code_fingerprint": code_fingerprint()}))
-
-
-def finished(csv: Path, meta: Path, config: TrainConfig) -> bool:
-    """Whether ``csv`` holds the verified rows of ``config`` (same settings and training code)."""
-    if not meta.exists():
+def finished(csv: Path, meta: Path, config) -> bool:
+    """Whether ``csv`` holds the verified rows of ``config`` (same settings and runner code)."""
+    same = same_job(meta, config)
+    if same is None:
         return False
-    saved = json.loads(meta.read_text())
-    if {k: saved.get(k) for k in ("config", "code_fingerprint")} != identity(config):
+    if not same:
         raise StudyError(f"{meta} holds results of another config or training code; use another --out")
     read_verified_csv(csv, meta)
     return True
@@ -207,12 +161,13 @@ def write_cell(out: Path, cell: Cell, jobs: dict[str, list[Job]]) -> None:
             frames.append(frame[frame.run < cell.config.runs])
             saved = json.loads(meta.read_text())
             made.append({"arm": job.arm, "job": job.name, **{k: saved[k] for k in JOB_FACTS}})
-    frame = pd.concat(frames).sort_values(["variant", "run", "episode"], kind="stable")
+    runner = runner_of(cell.config)
+    frame = pd.concat(frames).sort_values(runner.sort, kind="stable")
     csv, meta = cell_paths(out, cell)
     csv.parent.mkdir(parents=True, exist_ok=True)
     write_result(csv, meta, frame.reset_index(drop=True), {
         **identity(cell.config), "provenance": provenance(), "jobs": made,
-        "agent_steps": int(frame.steps.sum()),
+        "agent_steps": runner.steps(frame),
     })
 
 

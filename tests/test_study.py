@@ -1,5 +1,6 @@
-"""Studies on Ray: a study file, jobs split by runs, skipped when finished, retried when a
-node dies, and refused with one line when the file is bad."""
+"""Studies on Ray: a study file of lockstep and Stable-Baselines3 cells, jobs split by runs,
+skipped when finished, retried when a node dies, and refused with one line when the file is
+bad."""
 
 import gzip
 import os
@@ -15,7 +16,7 @@ import pytest
 
 from oymb.config import TrainConfig
 from oymb.result_files import csv_bytes
-from oymb.study import LOCAL_ONLY, StudyError, arm_name, load_study, plan, run_study
+from oymb.study import LOCAL_ONLY, Cell, StudyError, arm_name, load_study, plan, run_study
 from oymb.trainer import LockstepTrainer
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -61,6 +62,68 @@ def test_a_bad_study_file_is_one_line_and_exit_2_before_anything_starts(tmp_path
     assert not out.exists()
 
 
+SB3_CELL = ('[cells.s]\nrunner = "sb3"\nalgo = "DQN"\nenv = "BitFlippingEnv"\n'
+            'env_kwargs = { n_bits = 4, continuous = false, max_steps = 4 }\n')
+BAD_SB3_CELLS = [
+    ('runner = "sb3"\nalgo = "PPO"\nenv = "BitFlippingEnv"\ntimesteps = 100\n', "algo must be one of"),
+    ('runner = "sb3"\nalgo = "DQN"\nenv = "CartPole-v1"\ntimesteps = 100\n', "is not a goal env"),
+    ('runner = "sb3"\nalgo = "DQN"\nenv = "NoSuchEnv-v0"\ntimesteps = 100\n', "env 'NoSuchEnv-v0'"),
+    ('runner = "sb3"\nalgo = "DQN"\nenv = "BitFlippingEnv"\nenv_kwargs = { continuous = true }\n'
+     'timesteps = 100\n', "DQN needs discrete actions"),
+    ('runner = "sb3"\nalgo = "SAC"\nenv = "BitFlippingEnv"\ntimesteps = 100\n',
+     "SAC needs continuous actions"),
+    ('runner = "sb3"\nalgo = "DQN"\nenv = "BitFlippingEnv"\ntimesteps = 100\ntask = "robo-easy"\n',
+     "unknown key 'task'"),
+    ('runner = "sb3"\nalgo = "DQN"\nenv = "BitFlippingEnv"\ntimesteps = 100\n'
+     'algo_kwargs = { learning_rat = 0.1 }\n', "DQN takes no argument 'learning_rat'"),
+    ('runner = "sb3"\nalgo = "DQN"\nenv = "BitFlippingEnv"\ntimesteps = 100\nalgo_kwargs = { seed = 3 }\n',
+     "the runner sets it"),
+    ('runner = "sb3"\nalgo = "DQN"\nenv = "BitFlippingEnv"\n', "no timesteps"),
+    ('runner = "sb3"\nalgo = "DQN"\nenv = "BitFlippingEnv"\ntimesteps = 100\nvariants = ["per"]\n',
+     "variants must be a non-empty list drawn from ('her', 'oymb')"),
+    ('runner = "sb4"\ntask = "robo-easy"\n', "unknown runner 'sb4'"),
+]
+
+
+@pytest.mark.parametrize("text,message", BAD_SB3_CELLS, ids=[m for _, m in BAD_SB3_CELLS])
+def test_a_bad_sb3_cell_is_one_line(text, message):
+    with pytest.raises(StudyError) as caught:
+        load_study_text(f"[cells.a]\n{text}")
+    assert message in str(caught.value) and "\n" not in str(caught.value)
+
+
+def test_a_bad_sb3_cell_is_exit_2_before_anything_starts(tmp_path):
+    out = tmp_path / "out"
+    path = study_file(tmp_path, '[cells.ok]\ntask = "robo-easy"\n[cells.a]\n' + BAD_SB3_CELLS[1][0])
+    result = subprocess.run([sys.executable, "-m", "oymb", "study", str(path), "--out", str(out)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and result.stderr.count("\n") == 1 and "is not a goal env" in result.stderr
+    assert not out.exists()
+
+
+def test_a_study_without_sb3_cells_never_imports_stable_baselines3(tmp_path):
+    check = ("import sys\nfrom pathlib import Path\n"
+             "from oymb.study import finished, job_paths, load_study, plan\n"
+             f"cells = load_study({str(ROOT / 'studies' / 'beyond.toml')!r})\n"
+             "jobs = [j for arm in plan(cells, 10).values() for j in arm]\n"
+             f"assert not any(finished(*job_paths(Path({str(tmp_path)!r}), j), j.config) for j in jobs)\n"
+             "assert 'stable_baselines3' not in sys.modules, 'imported'\n")
+    result = subprocess.run([sys.executable, "-c", check], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+
+
+def test_sb3_cells_share_their_her_runs_and_run_one_seed_per_job():
+    text = (SB3_CELL + 'runs = 3\ntimesteps = 100\n' + SB3_CELL.replace("cells.s", "cells.t") +
+            'runs = 2\ntimesteps = 100\nlam = 0.5\n')
+    cells = {c.name: c for c in load_study_text(text)}
+    assert cells["s"].runner == "sb3"
+    jobs = plan(list(cells.values()), 10)
+    her, oymb, half = (arm_name(arm) for arm in cells["s"].arms + cells["t"].arms[1:])
+    assert sorted(jobs) == sorted([her, oymb, half]) and her.startswith("DQN-BitFlippingEnv-her-")
+    assert [j.name for j in jobs[her]] == ["runs-0000-0000", "runs-0001-0001", "runs-0002-0002"]
+    assert [j.config.lam for j in jobs[half]] == [0.5, 0.5]
+
+
 def test_arms_split_into_chunks_of_runs_seeded_as_the_whole():
     cell = load_study(ROOT / "studies" / "smoke.toml")[0]
     jobs = plan([cell], 2)
@@ -89,7 +152,65 @@ def one_process(config: TrainConfig) -> pd.DataFrame:
     return LockstepTrainer(config).run()
 
 
-def test_the_smoke_study_runs_on_embedded_ray_and_a_rerun_skips_finished_jobs(tmp_path):
+def one_thread(train):
+    """``train()`` with one torch thread, as a study's job runs."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return train()
+    finally:
+        torch.set_num_threads(threads)
+
+
+def in_this_process(cell: Cell) -> pd.DataFrame:
+    """The cell's rows trained here, in one process: one lockstep job, or every SB3 run."""
+    if cell.runner == "lockstep":
+        return one_process(cell.config)
+    from oymb import sb3_runner
+
+    frames = [one_thread(lambda arm=arm: sb3_runner.train(arm)[0]) for arm in cell.arms]
+    return pd.concat(frames).sort_values(["variant", "run", "episode"], kind="stable").reset_index(drop=True)
+
+
+def sb3_by_hand(cell: Cell) -> pd.DataFrame:
+    """The SB3 cell's runs made directly with SB3 (as notebooks/sb3.ipynb does): per variant and
+    seed, each finished episode's steps so far and ``is_success``."""
+    from stable_baselines3 import DQN, HerReplayBuffer
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.envs import BitFlippingEnv
+
+    from oymb.sb3 import OYMBReplayBuffer
+
+    class Episodes(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.rows = []
+
+        def _on_step(self):
+            self.rows += [(self.num_timesteps, int(info["is_success"]))
+                          for done, info in zip(self.locals["dones"], self.locals["infos"]) if done]
+            return True
+
+    config, frames = cell.config, []
+    for variant in config.variants:
+        buffer, extra = (HerReplayBuffer, {}) if variant == "her" else (OYMBReplayBuffer, {"lam": config.lam})
+        for seed in range(config.seed, config.seed + config.runs):
+            env = make_vec_env(lambda: BitFlippingEnv(**config.env_kwargs), config.n_envs)
+            model = DQN("MultiInputPolicy", env, replay_buffer_class=buffer, seed=seed,
+                        replay_buffer_kwargs=dict(goal_selection_strategy=config.her_strategy,
+                                                  n_sampled_goal=config.her_k, **extra),
+                        **config.algo_kwargs)
+            record = Episodes()
+            one_thread(lambda model=model, record=record: model.learn(config.timesteps, callback=record))
+            frames.append(pd.DataFrame(record.rows, columns=["timesteps", "success"]).assign(
+                variant=variant, seed=seed))
+    return pd.concat(frames, ignore_index=True)
+
+
+def test_the_smoke_study_runs_lockstep_and_sb3_cells_on_embedded_ray_and_a_rerun_does_nothing(tmp_path):
     out = tmp_path / "s"
     command = [sys.executable, "-m", "oymb", "study", str(ROOT / "studies" / "smoke.toml"),
                "--out", str(out), "--chunk-runs", "3"]
@@ -97,19 +218,41 @@ def test_the_smoke_study_runs_on_embedded_ray_and_a_rerun_skips_finished_jobs(tm
     assert first.returncode == 0, first.stderr
     jobs = sorted(out.glob("jobs/*/*.csv.gz"))
     assert jobs
-    before = {p: p.stat().st_mtime_ns for p in jobs}
+    def written():  # every file but the lock, which each run takes
+        return {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.name != ".study.lock"}
+
+    before = written()
     again = subprocess.run(command, capture_output=True, text=True, timeout=600)
-    assert again.returncode == 0 and {p: p.stat().st_mtime_ns for p in jobs} == before
-    for cell in load_study(ROOT / "studies" / "smoke.toml"):
-        assert gunzipped(out / cell.name / f"{cell.name}.csv.gz") == csv_bytes(one_process(cell.config))
+    assert again.returncode == 0 and written() == before
+    cells = load_study(ROOT / "studies" / "smoke.toml")
+    assert {cell.runner for cell in cells} == {"lockstep", "sb3"}
+    for cell in cells:
+        assert gunzipped(out / cell.name / f"{cell.name}.csv.gz") == csv_bytes(in_this_process(cell))
+    (sb3,) = (cell for cell in cells if cell.runner == "sb3")
+    rows = pd.read_csv(out / sb3.name / f"{sb3.name}.csv.gz")
+    assert len(list(out.glob("jobs/DQN-*/*.csv.gz"))) == 2 * sb3.config.runs  # one job per run
+    same = ["variant", "seed", "timesteps", "success"]
+    assert rows[same].equals(sb3_by_hand(sb3)[same])
+    assert (rows.cumulative_successes == rows.groupby(["variant", "run"]).success.cumsum()).all()
+    oymb = rows[rows.variant == "oymb"]
+    assert (oymb.batch_real + oymb.batch_relabelled + oymb.batch_rest == 16).all()
+    assert rows[rows.variant == "her"].batch_real.isna().all()
 
 
-def test_a_study_survives_a_node_dying_mid_job_with_the_rows_of_one_process(tmp_path):
+CLUSTER_STUDIES = {
+    "lockstep": '[cells.lander]\ntask = "lunarlander"\nruns = 4\nepisodes = 12\n',
+    "sb3": SB3_CELL.replace("cells.s", "cells.lander") + 'n_envs = 2\nruns = 2\ntimesteps = 1500\n'
+           'algo_kwargs = { learning_starts = 50, batch_size = 16, buffer_size = 2000 }\n',
+}
+
+
+@pytest.mark.parametrize("runner", CLUSTER_STUDIES)
+def test_a_study_survives_a_node_dying_mid_job_with_the_rows_of_one_process(tmp_path, runner):
     import ray
     from ray.cluster_utils import Cluster
 
     assert all(os.environ[k] == v for k, v in LOCAL_ONLY.items())  # set by conftest
-    path = study_file(tmp_path, '[cells.lander]\ntask = "lunarlander"\nruns = 4\nepisodes = 12\n')
+    path = study_file(tmp_path, CLUSTER_STUDIES[runner])
     cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 0})
     worker = cluster.add_node(num_cpus=1)
     try:
@@ -140,8 +283,8 @@ def test_a_study_survives_a_node_dying_mid_job_with_the_rows_of_one_process(tmp_
         ray.shutdown()
         cluster.shutdown()
     (cell,) = load_study(path)
-    assert set(done) == {"lander"}
-    assert gunzipped(tmp_path / "out" / "lander" / "lander.csv.gz") == csv_bytes(one_process(cell.config))
+    assert set(done) == {"lander"} and cell.runner == runner
+    assert gunzipped(tmp_path / "out" / "lander" / "lander.csv.gz") == csv_bytes(in_this_process(cell))
 
 
 def test_run_study_refuses_a_bad_chunk_size(tmp_path):

@@ -1,0 +1,215 @@
+"""Jobs: what ``train`` and a study both mean by a job, whatever runs it.
+
+A job is a config and the *runner* that trains it: ``lockstep`` (a ``TrainConfig``, today's
+trainer, every variant in lockstep) or ``sb3`` (an ``oymb.sb3_runner.SB3Config``: one
+Stable-Baselines3 run per seed). A config names its runner (``config.runner``; a
+``TrainConfig`` has none and is ``lockstep``). Its *identity* is its config and its runner's
+code fingerprint: a saved result is reused only when both match. A runner is one small object
+here: how a cell's table becomes its config, the config's part for one variant (an *arm*, with
+the settings that variant ignores at their defaults), a job of some of an arm's runs, how much
+work a job is, and its training. SB3 is imported only by the ``sb3`` runner, when a study has
+SB3 cells.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import resource
+import socket
+import time
+from dataclasses import dataclass, replace
+from importlib import metadata
+from pathlib import Path
+
+import pandas as pd
+
+from oymb.config import ResolvedConfig, TrainConfig, replace_config, settings
+from oymb.provenance import PACKAGE_DIR, _oymb_imports, code_fingerprint
+from oymb.result_files import csv_bytes
+
+JOB_THREADS = 1
+"""Torch threads of a job in a study (one job per CPU)."""
+
+
+def sources(root: str) -> list[Path]:
+    """The package's ``__init__`` and module ``root`` with every ``oymb`` module it imports."""
+    seen, todo = set(), [root, "__init__"]
+    while todo:
+        name = todo.pop()
+        if name not in seen:
+            seen.add(name)
+            todo.extend(_oymb_imports(PACKAGE_DIR / f"{name}.py"))
+    return sorted(PACKAGE_DIR / f"{name}.py" for name in seen)
+
+
+def fingerprint(root: str, packages: tuple[str, ...]) -> str:
+    """A hash of the sources of ``root`` and the versions of ``packages``."""
+    digest = hashlib.sha256()
+    for source in sources(root):
+        digest.update(source.relative_to(PACKAGE_DIR).as_posix().encode())
+        digest.update(source.read_bytes())
+    for package in packages:
+        digest.update(f"{package}=={metadata.version(package)}".encode())
+    return digest.hexdigest()[:16]
+
+
+class Lockstep:
+    """Today's trainer: a job is some runs of every variant of a ``TrainConfig``, in lockstep."""
+
+    name = "lockstep"
+    keys = {s.name for s in settings() if s.study}
+    """What a cell may set (every ``TrainConfig`` setting but ``first_run``)."""
+    sort = ["variant", "run", "episode"]
+
+    def from_spec(self, spec: dict) -> ResolvedConfig:
+        bad = set(spec) - self.keys
+        if bad:
+            raise ValueError(f"unknown key {sorted(bad)[0]!r}; expected one of {sorted(self.keys)}")
+        if "task" not in spec:
+            raise ValueError("no task")
+        if "variants" in spec:
+            if not isinstance(spec["variants"], list):
+                raise ValueError(f"variants must be a list, got {spec['variants']!r}")
+            spec = {**spec, "variants": tuple(spec["variants"])}
+        return TrainConfig(**spec).resolve()
+
+    def from_dict(self, values: dict) -> ResolvedConfig:
+        return TrainConfig(**{**values, "variants": tuple(values["variants"])}).resolve()
+
+    def arm(self, config: ResolvedConfig, variant: str) -> ResolvedConfig:
+        """``variant``'s part of ``config``, from run 0 (HER's runs ignore lambda's schedule)."""
+        return replace_config(config.for_variant(variant), first_run=0)
+
+    def job(self, arm: ResolvedConfig, first_run: int, runs: int) -> ResolvedConfig:
+        return replace_config(arm, first_run=first_run, runs=runs)
+
+    def label(self, arm: ResolvedConfig) -> str:
+        return arm.task
+
+    def chunk(self, chunk_runs: int) -> int:
+        return chunk_runs
+
+    def cost(self, config: ResolvedConfig) -> int:
+        """The most agent-steps the job can take (every episode to its time limit)."""
+        return config.runs * config.episodes * config.spec.episode_length
+
+    def steps(self, frame: pd.DataFrame) -> int:
+        return int(frame.steps.sum())
+
+    def train(self, config: ResolvedConfig) -> tuple[pd.DataFrame, int]:
+        from oymb.trainer import LockstepTrainer
+
+        trainer = LockstepTrainer(config)
+        try:
+            frame = trainer.run()
+        finally:
+            trainer.close()
+        return frame, self.steps(frame)
+
+    def fingerprint(self) -> str:
+        return code_fingerprint()
+
+
+class SB3:
+    """One Stable-Baselines3 run per job (``oymb.sb3_runner``)."""
+
+    name = "sb3"
+    sort = ["variant", "run", "episode"]
+
+    def from_spec(self, spec: dict):
+        from oymb import sb3_runner
+
+        return sb3_runner.from_spec(spec)
+
+    def from_dict(self, values: dict):
+        from oymb import sb3_runner
+
+        return sb3_runner.from_dict(values)
+
+    def arm(self, config, variant: str):
+        return replace(config.for_variant(variant), first_run=0)
+
+    def job(self, arm, first_run: int, runs: int):
+        return replace(arm, first_run=first_run, runs=runs)
+
+    def label(self, arm) -> str:
+        return "".join(c if c.isalnum() or c in "._-" else "_" for c in f"{arm.algo}-{arm.env}")
+
+    def chunk(self, chunk_runs: int) -> int:
+        return 1
+
+    def cost(self, config) -> int:
+        return config.runs * config.timesteps * len(config.variants)
+
+    def steps(self, frame: pd.DataFrame) -> int:
+        """The steps up to each run's last finished episode."""
+        return int(frame.groupby(["variant", "run"]).timesteps.max().sum())
+
+    def train(self, config) -> tuple[pd.DataFrame, int]:
+        from oymb import sb3_runner
+
+        return sb3_runner.train(config)
+
+    def fingerprint(self) -> str:
+        return fingerprint("sb3_runner", ("stable-baselines3",))
+
+
+RUNNERS = {runner.name: runner for runner in (Lockstep(), SB3())}
+
+
+def runner_of(config) -> Lockstep | SB3:
+    return RUNNERS[getattr(config, "runner", "lockstep")]
+
+
+def identity(config) -> dict:
+    """What a saved result or checkpoint must match to be reused: its config and its runner's
+    code (as it reads back from a file)."""
+    same = {"config": config.to_dict(), "code_fingerprint": runner_of(config).fingerprint()}
+    return json.loads(json.dumps(same, default=list))
+
+
+def same_job(meta: Path, config) -> bool | None:
+    """Whether the JSON ``meta`` records this job (None: there is no ``meta``; False: another
+    config or code, or a JSON that cannot be read)."""
+    if not Path(meta).exists():
+        return None
+    try:
+        saved = json.loads(Path(meta).read_text())
+        return {k: saved.get(k) for k in ("config", "code_fingerprint")} == identity(config)
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+@dataclass(frozen=True)
+class Job:
+    arm: str
+    """The folder of the arm whose runs it holds."""
+    config: object
+    """Its runs: a ``TrainConfig`` or an ``SB3Config`` of one variant."""
+
+    @property
+    def name(self) -> str:
+        return f"runs-{self.config.first_run:04d}-{self.config.first_run + self.config.runs - 1:04d}"
+
+    @property
+    def cost(self) -> int:
+        return runner_of(self.config).cost(self.config)
+
+
+def run_job(values: dict) -> dict:
+    """Train the job whose config is ``values`` (a Ray task's body, one torch thread): its CSV
+    bytes, where it ran, its time, steps and peak memory, and its code fingerprint."""
+    import torch
+
+    runner = RUNNERS[values.get("runner", "lockstep")]
+    torch.set_num_threads(JOB_THREADS)
+    started = time.monotonic()
+    frame, steps = runner.train(runner.from_dict(values))
+    import ray
+
+    node = ray.get_runtime_context().get_node_id() if ray.is_initialized() else "local"
+    return {"csv": csv_bytes(frame), "host": socket.gethostname(), "node": node,
+            "wall_time_s": round(time.monotonic() - started, 2), "agent_steps": steps,
+            "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+            "code_fingerprint": runner.fingerprint()}

@@ -1,0 +1,258 @@
+"""The ``sb3`` runner: one Stable-Baselines3 run per job, HER against OYMB on a goal env.
+
+A study cell with ``runner = "sb3"`` is an ``SB3Config``: an algorithm (DQN, SAC, TD3 or DDPG),
+a gymnasium goal env id or SB3's ``BitFlippingEnv``, the HER settings, OYMB's schedule and the
+algorithm's own arguments (README.md, "Running a study on a cluster"). Variant ``her`` trains
+with SB3's ``HerReplayBuffer``, ``oymb`` with ``oymb.sb3.OYMBReplayBuffer``; run i is SB3's
+``seed + i``. A run's rows are its finished training episodes: when each ended (SB3's
+``num_timesteps``, all environments together), its ``info["is_success"]``, the running count
+of successes and the make-up of the last minibatch sampled by then (OYMB only).
+
+This module is the root of the SB3 runs' code fingerprint (``oymb.jobs``), with ``oymb/sb3.py``
+and what they import, plus the SB3 version: it imports nothing of ``oymb`` but what decides a
+run's rows, and Stable-Baselines3 only when a run starts or a cell is checked.
+"""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+import pandas as pd
+
+ALGOS = {"DQN": "discrete", "SAC": "continuous", "TD3": "continuous", "DDPG": "continuous"}
+"""The algorithms that take a HER buffer, and the actions each needs."""
+VARIANTS = {"her": "HerReplayBuffer", "oymb": "OYMBReplayBuffer"}
+STRATEGIES = ("final", "future", "episode")
+REAL_SPLITS = ("pooled", "per-goal")
+OYMB_SETTINGS = ("lam", "delta", "lam_limit", "real_split")
+"""What only the ``oymb`` variant reads (a ``her`` arm is shared by cells differing in these)."""
+SET_BY_RUNNER = {"env", "policy", "replay_buffer_class", "replay_buffer_kwargs", "seed", "device",
+                 "verbose", "_init_setup_model", "tensorboard_log"}
+"""Algorithm arguments ``algo_kwargs`` may not set: the runner sets them."""
+GOAL_KEYS = {"observation", "achieved_goal", "desired_goal"}
+ENV_MODULES = ("gymnasium_robotics",)
+"""Packages whose envs are registered on demand (gymnasium 1.x needs ``gym.register_envs``)."""
+
+
+@dataclass(frozen=True)
+class SB3Config:
+    """One SB3 job: ``runs`` runs from ``first_run`` of every variant, on the same seeds."""
+
+    algo: str
+    """DQN, SAC, TD3 or DDPG."""
+    env: str
+    """A gymnasium env id with a goal-env observation space, or ``BitFlippingEnv``."""
+    timesteps: int
+    """Environment steps per run (all environments together), SB3's ``total_timesteps``."""
+    env_kwargs: dict = field(default_factory=dict)
+    n_envs: int = 1
+    variants: tuple[str, ...] = ("her", "oymb")
+    runs: int = 1
+    seed: int = 0
+    """Run i is trained with SB3's ``seed=seed + i``."""
+    her_strategy: str = "future"
+    her_k: int = 4
+    """HER's ``n_sampled_goal``."""
+    lam: float = 0.25
+    delta: float = 1.0
+    lam_limit: float | None = None
+    real_split: str = "pooled"
+    policy: str = "MultiInputPolicy"
+    algo_kwargs: dict = field(default_factory=dict)
+    """The algorithm's own arguments (learning rate, buffer size, ...)."""
+    first_run: int = 0
+    """Index of the job's first run (a study splits a cell's runs into jobs itself)."""
+
+    runner = "sb3"
+
+    def __post_init__(self):
+        object.__setattr__(self, "variants", tuple(self.variants))
+        self.validate()
+
+    def to_dict(self) -> dict:
+        return {"runner": self.runner, **asdict(self)}
+
+    @property
+    def run_indices(self) -> range:
+        return range(self.first_run, self.first_run + self.runs)
+
+    def for_variant(self, variant: str) -> SB3Config:
+        """``variant``'s part of this job, with the settings it does not read at their defaults."""
+        ignored = {} if variant == "oymb" else {name: getattr(DEFAULTS, name) for name in OYMB_SETTINGS}
+        return replace(self, variants=(variant,), **ignored)
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first bad value and what is accepted."""
+        if self.algo not in ALGOS:
+            raise ValueError(f"algo must be one of {tuple(ALGOS)}, got {self.algo!r}")
+        for name in ("timesteps", "n_envs", "runs", "her_k"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        for name in ("seed", "first_run"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
+        names = self.variants
+        if not names or set(names) - set(VARIANTS) or len(set(names)) < len(names):
+            raise ValueError(f"variants must be a non-empty list drawn from {tuple(VARIANTS)} without "
+                             f"repeats, got {list(self.variants)!r}")
+        for name, accepted in (("her_strategy", STRATEGIES), ("real_split", REAL_SPLITS)):
+            if getattr(self, name) not in accepted:
+                raise ValueError(f"{name} must be one of {accepted}, got {getattr(self, name)!r}")
+        for name in ("lam", "delta", "lam_limit"):
+            value = getattr(self, name)
+            if value is not None and (not isinstance(value, int | float) or isinstance(value, bool)
+                                      or not np.isfinite(value)):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+        for name in ("env_kwargs", "algo_kwargs"):
+            if not isinstance(getattr(self, name), dict):
+                raise ValueError(f"{name} must be a table, got {getattr(self, name)!r}")
+        if not 0 <= self.lam <= 1 or self.delta <= 0:
+            raise ValueError(f"lam must lie in [0, 1] and delta be > 0, got lam {self.lam!r}, "
+                             f"delta {self.delta!r}")
+
+    def check(self) -> None:
+        """Validate what needs Stable-Baselines3 and the env itself: the algorithm's arguments,
+        a goal env, actions the algorithm can take. ``ValueError`` in one line."""
+        algo = algo_class(self.algo)
+        accepted = set(inspect.signature(algo).parameters) - SET_BY_RUNNER
+        for name in self.algo_kwargs:
+            if name not in accepted:
+                raise ValueError(f"algo_kwargs: {self.algo} takes no argument {name!r}" +
+                                 (" (the runner sets it)" if name in SET_BY_RUNNER else ""))
+        env = make_env(self)
+        try:
+            space = env.observation_space
+            if not hasattr(space, "spaces") or not GOAL_KEYS <= set(space.spaces) or \
+                    not hasattr(env.unwrapped, "compute_reward"):
+                raise ValueError(f"env {self.env!r} is not a goal env (a Dict observation of "
+                                 f"{', '.join(sorted(GOAL_KEYS))} and compute_reward)")
+            discrete = type(env.action_space).__name__ == "Discrete"
+            if discrete != (ALGOS[self.algo] == "discrete"):
+                kind = "discrete" if discrete else "continuous"
+                raise ValueError(f"{self.algo} needs {ALGOS[self.algo]} actions; env {self.env!r} "
+                                 f"with {self.env_kwargs} has {kind} ones")
+        finally:
+            env.close()
+
+
+DEFAULTS = SB3Config("DQN", "BitFlippingEnv", 1)
+
+
+def from_spec(spec: dict) -> SB3Config:
+    """The ``SB3Config`` a study cell's table describes (``ValueError`` or ``TypeError``)."""
+    keys = [f.name for f in SB3Config.__dataclass_fields__.values() if f.name != "first_run"]
+    bad = set(spec) - set(keys)
+    if bad:
+        raise ValueError(f"unknown key {sorted(bad)[0]!r}; an sb3 cell takes {sorted(keys)}")
+    for name in ("algo", "env", "timesteps"):
+        if name not in spec:
+            raise ValueError(f"no {name}")
+    config = SB3Config(**spec)
+    config.check()
+    return config
+
+
+def from_dict(values: dict) -> SB3Config:
+    return SB3Config(**{k: v for k, v in values.items() if k != "runner"})
+
+
+def algo_class(name: str):
+    try:
+        import stable_baselines3
+    except ImportError:
+        raise ValueError("sb3 cells need Stable-Baselines3: pip install -e '.[sb3]'") from None
+    return getattr(stable_baselines3, name)
+
+
+def make_env(config: SB3Config):
+    """One of the run's environments (``BitFlippingEnv`` or ``gymnasium.make``); never rendered."""
+    import gymnasium as gym
+
+    if config.env == "BitFlippingEnv":
+        from stable_baselines3.common.envs import BitFlippingEnv
+
+        return BitFlippingEnv(**config.env_kwargs)
+    if config.env not in gym.registry:
+        for module in ENV_MODULES:
+            try:
+                gym.register_envs(__import__(module))
+            except ImportError:
+                pass
+    try:
+        return gym.make(config.env, **config.env_kwargs)
+    except gym.error.Error as e:
+        raise ValueError(f"env {config.env!r}: {e}") from None
+
+
+def buffer(config: SB3Config, variant: str) -> tuple[type, dict]:
+    """The replay buffer class and arguments of ``variant``."""
+    from stable_baselines3 import HerReplayBuffer
+
+    from oymb.sb3 import OYMBReplayBuffer
+
+    kwargs = {"n_sampled_goal": config.her_k, "goal_selection_strategy": config.her_strategy}
+    if variant == "her":
+        return HerReplayBuffer, kwargs
+    return OYMBReplayBuffer, {**kwargs, "lam": config.lam, "delta": config.delta,
+                              "lam_limit": config.lam_limit, "real_split": config.real_split}
+
+
+def episode_recorder():
+    """An SB3 callback recording each finished training episode (in environment order within a
+    step): the steps so far, ``is_success`` and the buffer's last minibatch make-up."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class EpisodeRecorder(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.rows: list[dict] = []
+
+        def _on_step(self) -> bool:
+            buffer = self.model.replay_buffer
+            made = getattr(buffer, "last_composition", None)
+            for done, info in zip(self.locals["dones"], self.locals["infos"]):
+                if done:
+                    row = {"timesteps": self.num_timesteps, "success": int(bool(info["is_success"]))}
+                    if made is not None:
+                        row |= {"lam": buffer.lam, "batch_real": made.real,
+                                "batch_relabelled": made.relabelled, "batch_rest": made.rest}
+                    self.rows.append(row)
+            return True
+
+    return EpisodeRecorder()
+
+
+def train_run(config: SB3Config, variant: str, run: int) -> tuple[pd.DataFrame, int]:
+    """One run's rows (variant, run, seed, episode, timesteps, success, cumulative_successes and,
+    for OYMB, lambda and the last minibatch's real, relabelled and other tuples) and its steps."""
+    from stable_baselines3.common.env_util import make_vec_env
+
+    buffer_class, buffer_kwargs = buffer(config, variant)
+    env = make_vec_env(lambda: make_env(config), config.n_envs)
+    try:
+        model = algo_class(config.algo)(
+            config.policy, env, replay_buffer_class=buffer_class, replay_buffer_kwargs=buffer_kwargs,
+            seed=config.seed + run, device="cpu", **config.algo_kwargs)
+        record = episode_recorder()
+        model.learn(total_timesteps=config.timesteps, callback=record)
+    finally:
+        env.close()
+    rows = pd.DataFrame(record.rows, columns=["timesteps", "success", "lam", "batch_real",
+                                              "batch_relabelled", "batch_rest"])
+    rows.insert(0, "episode", np.arange(len(rows)))
+    rows.insert(0, "seed", config.seed + run)
+    rows.insert(0, "run", run)
+    rows.insert(0, "variant", variant)
+    rows.insert(6, "cumulative_successes", rows.success.cumsum())
+    return rows, int(model.num_timesteps)
+
+
+def train(config: SB3Config) -> tuple[pd.DataFrame, int]:
+    """Every run of the job under each variant, variant after variant: the rows and the
+    environment steps taken."""
+    runs = [train_run(config, variant, run) for variant in config.variants for run in config.run_indices]
+    return pd.concat([rows for rows, _ in runs], ignore_index=True), sum(steps for _, steps in runs)

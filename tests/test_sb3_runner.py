@@ -1,0 +1,49 @@
+"""The sb3 runner (oymb/sb3_runner.py): its rows, its fingerprint, and SAC on FetchReach-v4 when
+the robotics extra is installed."""
+
+import importlib.util
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from oymb.jobs import RUNNERS, identity, sources
+from oymb.provenance import code_fingerprint
+from oymb.sb3_runner import SB3Config, train
+from oymb.study import load_study
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_sb3_fingerprint_covers_the_runner_the_buffer_and_the_sb3_version_not_the_trainer():
+    names = {p.name for p in sources("sb3_runner")}
+    assert {"sb3_runner.py", "sb3.py", "schedules.py", "__init__.py"} <= names
+    assert not names & {"trainer.py", "jobs.py", "study.py", "provenance.py", "config.py"}
+    config = SB3Config("DQN", "BitFlippingEnv", 100)
+    assert identity(config)["code_fingerprint"] == RUNNERS["sb3"].fingerprint() != code_fingerprint()
+    assert identity(config)["config"]["runner"] == "sb3"
+
+
+def test_the_sb3_study_holds_the_notebooks_comparison_and_its_future_twin():
+    cells = {cell.name: cell.config for cell in load_study(ROOT / "studies" / "sb3.toml")}
+    final = cells["sb3-bitflip-15-final"]
+    assert replace(cells["sb3-bitflip-15-future"], her_strategy="final") == final
+    assert (final.algo, final.env_kwargs, final.n_envs, final.runs, final.seed, final.timesteps,
+            final.her_strategy, final.her_k, final.lam) == (
+        "DQN", {"n_bits": 15, "continuous": False, "max_steps": 15}, 2, 12, 0, 10_000, "final", 4, 0.25)
+    assert final.algo_kwargs == dict(learning_rate=5e-4, train_freq=1, gradient_steps=2, learning_starts=100,
+                                     exploration_final_eps=0.02, target_update_interval=500,
+                                     batch_size=32, buffer_size=100_000)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("gymnasium_robotics") is None,
+                    reason="the robotics extra is not installed (pip install -e '.[robotics]')")
+def test_sac_trains_on_fetch_reach_with_both_buffers():
+    (cell,) = load_study(ROOT / "studies" / "fetch.toml")
+    small = {**cell.config.algo_kwargs, "buffer_size": 5000, "learning_starts": 100, "batch_size": 64}
+    config = replace(cell.config, runs=1, timesteps=200, algo_kwargs=small)
+    rows, steps = train(config)
+    assert steps == 2 * 200 and set(rows.variant) == {"her", "oymb"}
+    assert (rows.groupby("variant").episode.max() == 3).all()  # 50-step episodes
+    oymb = rows[rows.variant == "oymb"].iloc[-1]
+    assert oymb.batch_real + oymb.batch_relabelled + oymb.batch_rest == 64 and oymb.batch_relabelled > 0
