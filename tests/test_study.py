@@ -235,7 +235,8 @@ def test_the_smoke_study_runs_lockstep_and_sb3_cells_on_embedded_ray_and_a_rerun
     assert rows[same].equals(sb3_by_hand(sb3)[same])
     assert (rows.cumulative_successes == rows.groupby(["variant", "run"]).success.cumsum()).all()
     oymb = rows[rows.variant == "oymb"]
-    assert (oymb.batch_real + oymb.batch_relabelled + oymb.batch_rest == 16).all()
+    batch = oymb.batch_real + oymb.batch_relabelled + oymb.batch_rest
+    assert batch.isin([0, 16]).all() and batch.iloc[-1] == 16  # 0: no minibatch sampled yet
     assert rows[rows.variant == "her"].batch_real.isna().all()
 
 
@@ -246,13 +247,13 @@ CLUSTER_STUDIES = {
 }
 
 
-@pytest.mark.parametrize("runner", CLUSTER_STUDIES)
-def test_a_study_survives_a_node_dying_mid_job_with_the_rows_of_one_process(tmp_path, runner):
+@pytest.mark.parametrize("kind", CLUSTER_STUDIES)
+def test_a_study_survives_a_node_dying_mid_job_with_the_rows_of_one_process(tmp_path, kind):
     import ray
     from ray.cluster_utils import Cluster
 
     assert all(os.environ[k] == v for k, v in LOCAL_ONLY.items())  # set by conftest
-    path = study_file(tmp_path, CLUSTER_STUDIES[runner])
+    path = study_file(tmp_path, CLUSTER_STUDIES[kind])
     cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 0})
     worker = cluster.add_node(num_cpus=1)
     try:
@@ -283,7 +284,7 @@ def test_a_study_survives_a_node_dying_mid_job_with_the_rows_of_one_process(tmp_
         ray.shutdown()
         cluster.shutdown()
     (cell,) = load_study(path)
-    assert set(done) == {"lander"} and cell.runner == runner
+    assert set(done) == {"lander"} and cell.runner == kind
     assert gunzipped(tmp_path / "out" / "lander" / "lander.csv.gz") == csv_bytes(in_this_process(cell))
 
 
