@@ -97,7 +97,8 @@ smoke: build/smoke/all build/smoke/notebooks/study.ipynb
 # studies beyond the paper (README, "Running a study on a cluster"): every cell of a study
 # file, run on Ray (a second run reuses every finished cell and job), then its notebook
 STUDY_ARGS ?= --chunk-runs 20
-build/smoke/study/.done: studies/smoke.toml $(TRAINING_SOURCES) oymb/study.py | $(STAMP)
+build/smoke/study/.done: studies/smoke.toml $(TRAINING_SOURCES) oymb/study.py oymb/jobs.py oymb/sb3_runner.py \
+		oymb/sb3.py oymb/schedules.py | $(STAMP)
 	$(PY) -m oymb study $< --out build/smoke/study --chunk-runs 2
 	touch $@
 
