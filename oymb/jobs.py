@@ -13,45 +13,21 @@ SB3 cells.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import resource
 import socket
 import time
 from dataclasses import dataclass, replace
-from importlib import metadata
 from pathlib import Path
 
 import pandas as pd
 
 from oymb.config import ResolvedConfig, TrainConfig, replace_config, settings
-from oymb.provenance import PACKAGE_DIR, _oymb_imports, code_fingerprint
+from oymb.provenance import code_fingerprint, sources_fingerprint
 from oymb.result_files import csv_bytes
 
 JOB_THREADS = 1
 """Torch threads of a job in a study (one job per CPU)."""
-
-
-def sources(root: str) -> list[Path]:
-    """The package's ``__init__`` and module ``root`` with every ``oymb`` module it imports."""
-    seen, todo = set(), [root, "__init__"]
-    while todo:
-        name = todo.pop()
-        if name not in seen:
-            seen.add(name)
-            todo.extend(_oymb_imports(PACKAGE_DIR / f"{name}.py"))
-    return sorted(PACKAGE_DIR / f"{name}.py" for name in seen)
-
-
-def fingerprint(root: str, packages: tuple[str, ...]) -> str:
-    """A hash of the sources of ``root`` and the versions of ``packages``."""
-    digest = hashlib.sha256()
-    for source in sources(root):
-        digest.update(source.relative_to(PACKAGE_DIR).as_posix().encode())
-        digest.update(source.read_bytes())
-    for package in packages:
-        digest.update(f"{package}=={metadata.version(package)}".encode())
-    return digest.hexdigest()[:16]
 
 
 class Lockstep:
@@ -152,7 +128,7 @@ class SB3:
         return sb3_runner.train(config)
 
     def fingerprint(self) -> str:
-        return fingerprint("sb3_runner", ("stable-baselines3",))
+        return sources_fingerprint("sb3_runner", ("stable-baselines3",))
 
 
 RUNNERS = {runner.name: runner for runner in (Lockstep(), SB3())}

@@ -36,10 +36,10 @@ def _oymb_imports(path: Path) -> set[str]:
     return found
 
 
-def training_sources() -> list[Path]:
-    """The package's ``__init__`` (run on every import) and the training root with every
-    ``oymb`` module it imports, directly or not."""
-    seen, todo = set(), [TRAINING_ROOT, "__init__"]
+def module_sources(root: str) -> list[Path]:
+    """The package's ``__init__`` (run on every import) and module ``root`` with every ``oymb``
+    module it imports, directly or not."""
+    seen, todo = set(), [root, "__init__"]
     while todo:
         name = todo.pop()
         if name not in seen:
@@ -48,14 +48,26 @@ def training_sources() -> list[Path]:
     return sorted(PACKAGE_DIR / f"{name}.py" for name in seen)
 
 
+def training_sources() -> list[Path]:
+    """The training root's sources (``module_sources``): the code that decides a result."""
+    return module_sources(TRAINING_ROOT)
+
+
+def sources_fingerprint(root: str, packages: tuple[str, ...] = ()) -> str:
+    """A hash of ``module_sources(root)`` and the installed versions of ``packages``."""
+    digest = hashlib.sha256()
+    for source in module_sources(root):
+        digest.update(source.relative_to(PACKAGE_DIR).as_posix().encode())
+        digest.update(source.read_bytes())
+    for package in packages:
+        digest.update(f"{package}=={metadata.version(package)}".encode())
+    return digest.hexdigest()[:16]
+
+
 def code_fingerprint() -> str:
     """A hash of the training sources: results and checkpoints from other training code don't
     match, and editing anything else (reports, plots, the CLI) leaves it as it is."""
-    digest = hashlib.sha256()
-    for source in training_sources():
-        digest.update(source.relative_to(PACKAGE_DIR).as_posix().encode())
-        digest.update(source.read_bytes())
-    return digest.hexdigest()[:16]
+    return sources_fingerprint(TRAINING_ROOT)
 
 
 def git_commit() -> str:

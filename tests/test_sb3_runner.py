@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from oymb.jobs import RUNNERS, identity, sources
-from oymb.provenance import code_fingerprint
+from oymb.jobs import RUNNERS, identity
+from oymb.provenance import code_fingerprint, module_sources
 from oymb.sb3_runner import SB3Config, train
 from oymb.study import load_study
 
@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_the_sb3_fingerprint_covers_the_runner_the_buffer_and_the_sb3_version_not_the_trainer():
-    names = {p.name for p in sources("sb3_runner")}
+    names = {p.name for p in module_sources("sb3_runner")}
     assert {"sb3_runner.py", "sb3.py", "schedules.py", "__init__.py"} <= names
     assert not names & {"trainer.py", "jobs.py", "study.py", "provenance.py", "config.py"}
     config = SB3Config("DQN", "BitFlippingEnv", 100)
