@@ -5,9 +5,11 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 # what each notebook's outputs depend on: training code decides results (its list, from the
-# imports of oymb/trainer.py, is what the results' fingerprint hashes), analysis code only tables and figures
-TRAINING_SOURCES := $(shell $(PYTHON) oymb/provenance.py)
-ANALYSIS_SOURCES := oymb/report.py oymb/stats.py oymb/plots.py oymb/paper.py oymb/result_files.py oymb/variants.py
+# imports of oymb/training/trainer.py, is what the results' fingerprint hashes), analysis code only
+# tables and figures
+TRAINING_SOURCES := $(shell $(PYTHON) oymb/experiments/provenance.py)
+ANALYSIS_SOURCES := oymb/analysis/report.py oymb/analysis/stats.py oymb/analysis/plots.py \
+	oymb/analysis/paper.py oymb/experiments/result_files.py oymb/core/variants.py
 TASKS := lunarlander mountaincar robo-easy robo-medium robo-hard
 PAPERMILL = $(PY) -m papermill --no-progress-bar --log-output -k python3
 # the smoke pipeline: every notebook, a few short episodes
@@ -43,11 +45,11 @@ bench: setup
 # Notebook jobs are decided by content, not by file times (docs/design.md, "Make and results"):
 # job(ROOT, NAME, NOTEBOOK, SOURCES, WRITES, PARAMETERS, AFTER) makes ROOT/notebooks/NAME.ipynb by
 # running NOTEBOOK with PARAMETERS; it reads SOURCES and what the jobs AFTER wrote, and writes
-# WRITES (paths under ROOT). Its target depends only on stamps: oymb/freshness.py dates
-# ROOT/.make/NAME.stale 1970 while ROOT/.make/NAME.json, the record of what made its outputs,
+# WRITES (paths under ROOT). Its target depends only on stamps: oymb/experiments/freshness.py
+# dates ROOT/.make/NAME.stale 1970 while ROOT/.make/NAME.json, the record of what made its outputs,
 # matches the files as they are (else now, saying why in one line), and the job reruns when its
 # stamp or the stamp of a job it reads from is new.
-FRESH := $(PYTHON) oymb/freshness.py
+FRESH := $(PYTHON) oymb/experiments/freshness.py
 define job
 $(1)/$(2).writes := $(5:%=$(1)/%)
 $(1)/.make/$(2).stale: FORCE
@@ -75,13 +77,14 @@ SB3_WRITES := results/sb3_bitflip.csv results/sb3_bitflip.json figures/sb3_bitfl
 define pipeline
 $(foreach t,$(TASKS),$(eval $(call job,$(1),task-$(t),notebooks/task.ipynb,$(TRAINING_SOURCES),\
 	results/$(t).csv results/$(t).json,-p root $(1) -p task $(t) $(2))))
-$(eval $(call job,$(1),figure1,notebooks/figure1.ipynb,$(TRAINING_SOURCES) oymb/diagnostics.py \
+$(eval $(call job,$(1),figure1,notebooks/figure1.ipynb,$(TRAINING_SOURCES) oymb/analysis/diagnostics.py \
 	$(ANALYSIS_SOURCES),$(FIGURE1_WRITES),-p root $(1) $(3)))
-$(eval $(call job,$(1),robo,notebooks/robo.ipynb,oymb/robo.py $(ANALYSIS_SOURCES),$(ROBO_WRITES),-p root $(1)))
+$(eval $(call job,$(1),robo,notebooks/robo.ipynb,oymb/envs/robo.py $(ANALYSIS_SOURCES),$(ROBO_WRITES),-p root $(1)))
 $(eval $(call job,$(1),report,notebooks/report.ipynb,$(ANALYSIS_SOURCES),$(REPORT_WRITES),-p root $(1),$(TASK_JOBS)))
 # SB3's DQN with HerReplayBuffer against OYMBReplayBuffer (README.md, "OYMB in Stable-Baselines3")
-$(eval $(call job,$(1),sb3,notebooks/sb3.ipynb,oymb/sb3.py oymb/schedules.py oymb/stats.py oymb/report.py \
-	oymb/result_files.py oymb/sb3_plots.py,$(SB3_WRITES),-p root $(1) $(4)))
+$(eval $(call job,$(1),sb3,notebooks/sb3.ipynb,oymb/integrations/sb3.py oymb/core/schedules.py \
+	oymb/analysis/stats.py oymb/analysis/report.py oymb/experiments/result_files.py \
+	oymb/analysis/sb3_plots.py,$(SB3_WRITES),-p root $(1) $(4)))
 $(1)/all: $(foreach j,$(TASK_JOBS) figure1 robo report sb3,$(1)/notebooks/$(j).ipynb)
 endef
 
@@ -97,12 +100,13 @@ smoke: build/smoke/all build/smoke/notebooks/study.ipynb
 # studies beyond the paper (README, "Running a study on a cluster"): every cell of a study
 # file, run on Ray (a second run reuses every finished cell and job), then its notebook
 STUDY_ARGS ?= --chunk-runs 20
-build/smoke/study/.done: studies/smoke.toml $(TRAINING_SOURCES) oymb/study.py oymb/jobs.py oymb/sb3_runner.py \
-		oymb/sb3.py oymb/schedules.py | $(STAMP)
+build/smoke/study/.done: studies/smoke.toml $(TRAINING_SOURCES) oymb/experiments/study.py \
+		oymb/experiments/jobs.py oymb/experiments/sb3_runner.py oymb/integrations/sb3.py \
+		oymb/core/schedules.py | $(STAMP)
 	$(PY) -m oymb study $< --out build/smoke/study --chunk-runs 2
 	touch $@
 
-build/smoke/notebooks/study.ipynb: notebooks/study.ipynb build/smoke/study/.done oymb/study_report.py \
+build/smoke/notebooks/study.ipynb: notebooks/study.ipynb build/smoke/study/.done oymb/analysis/study_report.py \
 		$(ANALYSIS_SOURCES) | $(STAMP)
 	mkdir -p build/smoke/notebooks
 	$(PAPERMILL) $< $@ -p root build/smoke -p study studies/smoke.toml -p out build/smoke/study
@@ -115,7 +119,8 @@ study: | $(STAMP)
 # the analysis code changed (a fresh clone renders nothing)
 STUDY_WRITES := $(foreach f,forest lambda epsilon_horizon future lunarlander_definitions,figures/study_$(f).png) \
 	$(foreach t,verdicts epsilon_horizon lambda future time,tables/study_$(t).csv tables/study_$(t).md)
-$(eval $(call job,data,study,notebooks/study.ipynb,studies/beyond.toml oymb/study_report.py oymb/study.py \
+$(eval $(call job,data,study,notebooks/study.ipynb,studies/beyond.toml oymb/analysis/study_report.py \
+	oymb/experiments/study.py \
 	$(ANALYSIS_SOURCES) $(sort $(wildcard data/study/*/*.csv.gz data/study/*/*.json)),$(STUDY_WRITES),\
 	-p root data -p study studies/beyond.toml -p out data/study))
 

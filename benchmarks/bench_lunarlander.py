@@ -17,10 +17,10 @@ import time
 import numpy as np
 import torch
 
-from oymb.config import TrainConfig
-from oymb.run import DEFAULT_THREADS
-from oymb.tasks import get_task, make_goal_env
-from oymb.trainer import LockstepTrainer
+from oymb.envs.tasks import get_task, make_goal_env
+from oymb.experiments.run import DEFAULT_THREADS
+from oymb.training.config import TrainConfig
+from oymb.training.trainer import LockstepTrainer
 
 GIB = 2**30
 

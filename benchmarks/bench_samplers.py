@@ -15,9 +15,9 @@ import time
 import numpy as np
 import torch
 
-from oymb.config import TrainConfig
-from oymb.run import DEFAULT_THREADS
-from oymb.trainer import LockstepTrainer
+from oymb.experiments.run import DEFAULT_THREADS
+from oymb.training.config import TrainConfig
+from oymb.training.trainer import LockstepTrainer
 
 
 def step_time(trainer: LockstepTrainer, steps: int) -> float:

@@ -22,7 +22,7 @@ from stable_baselines3 import HerReplayBuffer
 from stable_baselines3.common.envs import BitFlippingEnv
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from oymb.sb3 import OYMBReplayBuffer
+from oymb.integrations.sb3 import OYMBReplayBuffer
 
 N_BITS = 16
 """Bits, and steps per episode (so episodes tile the buffer exactly: no partial episode)."""

@@ -7,11 +7,11 @@ import sys
 import textwrap
 from pathlib import Path
 
-from oymb.config import Setting, TrainConfig, settings
-from oymb.divergence import DivergenceError
-from oymb.run import DEFAULT_THREADS, Interrupted, JobError, train
-from oymb.tasks import TASKS
-from oymb.variants import VARIANTS
+from oymb.core.variants import VARIANTS
+from oymb.envs.tasks import TASKS
+from oymb.experiments.run import DEFAULT_THREADS, Interrupted, JobError, train
+from oymb.training.config import Setting, TrainConfig, settings
+from oymb.training.divergence import DivergenceError
 
 
 class Formatter(argparse.HelpFormatter):
@@ -162,9 +162,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def study(parser: Parser, args: argparse.Namespace) -> int:
-    from oymb.lock import LockedError
-    from oymb.result_files import ResultError
-    from oymb.study import StudyError, load_study, run_study
+    from oymb.experiments.lock import LockedError
+    from oymb.experiments.result_files import ResultError
+    from oymb.experiments.study import StudyError, load_study, run_study
 
     try:
         load_study(args.file)  # a bad file is refused before anything starts

@@ -3,9 +3,9 @@ import os
 import numpy as np
 import pytest
 
-from oymb.buffer import HerReplayMemory  # noqa: F401 (make_memory's type)
-from oymb.study import LOCAL_ONLY
-from oymb.tasks import make_goal_env
+from oymb.core.buffer import HerReplayMemory  # noqa: F401 (make_memory's type)
+from oymb.envs.tasks import make_goal_env
+from oymb.experiments.study import LOCAL_ONLY
 
 os.environ.update(LOCAL_ONLY)  # every Ray instance a test starts listens on 127.0.0.1 only
 

@@ -6,9 +6,9 @@ from conftest import make_memory, rows
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from oymb import robo
-from oymb.buffer import HER, REAL
-from oymb.tasks import make_goal_env
+from oymb.core.buffer import HER, REAL
+from oymb.envs import robo
+from oymb.envs.tasks import make_goal_env
 
 F, L, R = robo.FORWARD, robo.TURN_LEFT, robo.TURN_RIGHT
 

@@ -15,11 +15,11 @@ import pandas as pd
 import pytest
 from test_reliability import TRAIN, checkpoint_files, kill_after, run_cli
 
-from oymb import result_files
-from oymb.config import TrainConfig
-from oymb.report import load_results
-from oymb.result_files import ResultError
-from oymb.run import JobError, train
+from oymb.analysis.report import load_results
+from oymb.experiments import result_files
+from oymb.experiments.result_files import ResultError
+from oymb.experiments.run import JobError, train
+from oymb.training.config import TrainConfig
 
 CHECKPOINT = ".robo-medium.checkpoint"
 

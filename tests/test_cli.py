@@ -6,8 +6,8 @@ import sys
 
 import pandas as pd
 
-from oymb.episodes import COLUMNS
-from oymb.tasks import TASKS
+from oymb.envs.tasks import TASKS
+from oymb.training.episodes import COLUMNS
 
 REQUIRED = ["task", "variant", "run", "episode", "steps", "success", "cumulative_successes",
             "epsilon", "lam", "nonzero_fraction", "loss"]

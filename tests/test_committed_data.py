@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from oymb.report import load_results, results_table
-from oymb.tasks import PAPER_TASKS, TASKS
+from oymb.analysis.report import load_results, results_table
+from oymb.envs.tasks import PAPER_TASKS, TASKS
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from oymb.study import cell_paths, finished, load_study
-from oymb.study_report import load_cells, study_tables
+from oymb.analysis.study_report import load_cells, study_tables
+from oymb.experiments.study import cell_paths, finished, load_study
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDY, DATA = ROOT / "studies" / "beyond.toml", ROOT / "data"

@@ -1,8 +1,8 @@
 """Figure 1's diagnostic: the non-zero-reward share of minibatches drawn after each episode."""
 
-from oymb.config import TrainConfig
-from oymb.diagnostics import composition_trace
-from oymb.schedules import ManualSchedule
+from oymb.analysis.diagnostics import composition_trace
+from oymb.core.schedules import ManualSchedule
+from oymb.training.config import TrainConfig
 
 
 def test_trace_has_a_row_per_episode_and_oymb_keeps_its_floor():

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from oymb.buffer import Transitions
-from oymb.dqn_stack import DQNStack, FusedAdam, padded
+from oymb.core.agent import DQNStack, FusedAdam, padded
+from oymb.core.buffer import Transitions
 
 
 def random_batch(rng, agents=3, batch=16, obs_dim=5, goal_dim=2, actions=4) -> Transitions:

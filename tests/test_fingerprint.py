@@ -32,7 +32,7 @@ def oymb(package_root: Path, *args: str, wait=True, cwd: Path):
 
 def fingerprint(package_root: Path) -> str:
     env = {**os.environ, "PYTHONPATH": str(package_root)}
-    script = "from oymb.provenance import code_fingerprint as f; print(f())"
+    script = "from oymb.experiments.provenance import code_fingerprint as f; print(f())"
     return subprocess.run([sys.executable, "-c", script], env=env, cwd=package_root,
                           capture_output=True, text=True, check=True).stdout
 
@@ -55,15 +55,17 @@ def test_analysis_edits_keep_results_and_checkpoints_and_training_edits_do_not(t
     half.send_signal(signal.SIGKILL)
     half.wait()
     before = fingerprint(copy)
-    edit(copy / "oymb" / "plots.py", 'ylabel="cumulative real-goal successes"', 'ylabel="successes so far"')
+    edit(copy / "oymb" / "analysis" / "plots.py", 'ylabel="cumulative real-goal successes"',
+         'ylabel="successes so far"')
     edit(copy / "oymb" / "cli.py", '"train HER and its samplers on one task"', '"train the variants"')
-    edit(copy / "oymb" / "report.py", '"""A GitHub-flavoured Markdown table."""', '"""A Markdown table."""')
+    edit(copy / "oymb" / "analysis" / "report.py", '"""A GitHub-flavoured Markdown table."""',
+         '"""A Markdown table."""')
     assert fingerprint(copy) == before
     reused = oymb(copy, "train", *FAST, "--out", str(out), cwd=tmp_path)
     assert reused.returncode == 0 and "reused the results" in reused.stderr
     resumed = oymb(copy, "train", *HALF_DONE, "--out", str(out), cwd=tmp_path)
     assert resumed.returncode == 0 and "resuming from" in resumed.stderr, resumed.stderr
-    edit(copy / "oymb" / "trainer.py", '"""The training loop:', '"""The training loop (edited):')
+    edit(copy / "oymb" / "training" / "trainer.py", '"""The training loop:', '"""The training loop (edited):')
     assert fingerprint(copy) != before
     refused = oymb(copy, "train", *FAST, "--out", str(out), cwd=tmp_path)
     assert refused.returncode == 2 and "different config or code version" in refused.stderr
@@ -72,8 +74,8 @@ def test_analysis_edits_keep_results_and_checkpoints_and_training_edits_do_not(t
 def test_a_module_the_trainer_starts_importing_joins_the_fingerprint(tmp_path):
     copy = package_copy(tmp_path)
     before = fingerprint(copy)
-    edit(copy / "oymb" / "plots.py", "VARIANT_LABELS", "VARIANT_NAMES")  # not training code yet
+    edit(copy / "oymb" / "analysis" / "plots.py", "VARIANT_LABELS", "VARIANT_NAMES")  # not training code yet
     assert fingerprint(copy) == before
-    edit(copy / "oymb" / "trainer.py", "from oymb.buffer import",
-         "import oymb.plots  # noqa\nfrom oymb.buffer import")
+    edit(copy / "oymb" / "training" / "trainer.py", "from oymb.core.agent import",
+         "import oymb.analysis.plots  # noqa\nfrom oymb.core.agent import")
     assert fingerprint(copy) != before

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from gymnasium.envs.box2d.lunar_lander import heuristic
 
-from oymb import robo
-from oymb.env_group import EnvRandom
-from oymb.goal_envs import IntDiscrete
-from oymb.tasks import TASKS, make_goal_env
+from oymb.envs import robo
+from oymb.envs.goal_envs import IntDiscrete
+from oymb.envs.tasks import TASKS, make_goal_env
+from oymb.training.env_group import EnvRandom
 
 
 @pytest.mark.parametrize("name", TASKS)

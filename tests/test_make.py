@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from oymb import freshness
+from oymb.experiments import freshness
 
 REPO = Path(__file__).resolve().parents[1]
 ROOT = "build/smoke"
@@ -120,7 +120,7 @@ def test_a_fresh_clone_runs_nothing_whatever_the_file_times(built):
     clock = random.Random(0)
     for path in built.dir.rglob("*"):  # a clone's file times: any order
         os.utime(path, (t := 1.7e9 + clock.uniform(0, 100), t))
-    for path in (built.dir / "oymb").glob("*.py"):  # sources newer than every output
+    for path in (built.dir / "oymb").rglob("*.py"):  # sources newer than every output
         os.utime(path, (2e9, 2e9))
     os.utime(built.dir / "venv" / ".installed", (3e9, 3e9))  # installed after the clone
     out = built.run("-n")
@@ -131,14 +131,15 @@ def test_a_fresh_clone_runs_nothing_whatever_the_file_times(built):
 
 
 def test_training_code_or_parameters_make_results_stale(built):
-    with open(built.dir / "oymb" / "trainer.py", "a") as f:
+    with open(built.dir / "oymb" / "training" / "trainer.py", "a") as f:
         f.write("# another training code\n")
     out = built.run("-n")
-    assert "task-lunarlander: oymb/trainer.py changed since it was made; rebuilding" in out
+    assert "task-lunarlander: oymb/training/trainer.py changed since it was made; rebuilding" in out
     ran = {line.split()[3].split("/")[-1].removesuffix(".ipynb")
            for line in out.splitlines() if "papermill.py" in line}
     assert ran == {*(f"task-{t}" for t in TASKS), "figure1", "report"}
-    (built.dir / "oymb" / "trainer.py").write_text((REPO / "oymb" / "trainer.py").read_text())
+    trainer = Path("oymb", "training", "trainer.py")
+    (built.dir / trainer).write_text((REPO / trainer).read_text())
     out, ran = built.make("SMOKE_TASK_ARGS=-p runs 3 -p episodes 3")
     assert ran == {*(f"task-{t}" for t in TASKS), "report"}
     assert "task-robo-easy: made with other parameters" in out
@@ -158,7 +159,7 @@ def test_a_job_that_does_not_write_what_it_declares_fails(tmp_path):
 
 
 def test_touching_plots_reruns_only_the_notebooks_that_draw(built):
-    plots = built.dir / "oymb" / "plots.py"
+    plots = built.dir / "oymb" / "analysis" / "plots.py"
     plots.write_text(plots.read_text().replace('ylabel="cumulative real-goal successes"', 'ylabel="so far"'))
     said, ran = built.make()
     assert ran == {"figure1", "robo", "report"}, said

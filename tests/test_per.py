@@ -6,12 +6,12 @@ import pytest
 from conftest import make_memory, rows
 from scipy import stats
 
-from oymb.buffer import HER, REAL
-from oymb.checkpoint import Checkpoints
-from oymb.config import TrainConfig
-from oymb.per import OYMBPrioritisedSampler, PrioritisedSampler, SumTrees
-from oymb.result_files import csv_bytes
-from oymb.trainer import LockstepTrainer
+from oymb.core.buffer import HER, REAL
+from oymb.core.per import OYMBPrioritisedSampler, PrioritisedSampler, SumTrees
+from oymb.experiments.checkpoint import Checkpoints
+from oymb.experiments.result_files import csv_bytes
+from oymb.training.config import TrainConfig
+from oymb.training.trainer import LockstepTrainer
 
 
 def filled(env, n: int, capacity=None):

@@ -5,9 +5,9 @@ import pandas as pd
 import pytest
 import torch
 
-from oymb.config import TrainConfig
-from oymb.reference import Priorities, train_reference
-from oymb.trainer import LockstepTrainer
+from oymb.training.config import TrainConfig
+from oymb.training.reference import Priorities, train_reference
+from oymb.training.trainer import LockstepTrainer
 
 
 def lockstep_trace(config: TrainConfig | LockstepTrainer):

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from oymb.cli import main
-from oymb.config import TrainConfig
-from oymb.run import train
+from oymb.experiments.run import train
+from oymb.training.config import TrainConfig
 
 TRAIN = [sys.executable, "-m", "oymb", "train", "--task", "robo-medium", "--runs", "2",
          "--episodes", "50", "--checkpoint-every", "0.2"]  # ~25 checkpoints here; "late" kills at 10
@@ -154,7 +154,7 @@ def test_a_real_process_exits_2_with_one_line(tmp_path):
 
 
 def test_atomic_write_leaves_the_old_file_when_interrupted(tmp_path, monkeypatch):
-    from oymb import result_files as results
+    from oymb.experiments import result_files as results
 
     target = tmp_path / "r.csv"
     target.write_text("complete\n")

@@ -6,8 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from oymb.paper import CLAIMS, HELPS
-from oymb.report import (
+from oymb.analysis.paper import CLAIMS, HELPS
+from oymb.analysis.report import (
     PAPER_FAMILY,
     comparisons,
     final_successes,
@@ -17,9 +17,9 @@ from oymb.report import (
     results_table,
     to_markdown,
 )
-from oymb.stats import KINDS, compare, holm, probability_of_improvement, runs_to_settle
-from oymb.tasks import PAPER_TASKS, TASKS
-from oymb.variants import BASELINE, VARIANTS
+from oymb.analysis.stats import KINDS, compare, holm, probability_of_improvement, runs_to_settle
+from oymb.core.variants import BASELINE, VARIANTS
+from oymb.envs.tasks import PAPER_TASKS, TASKS
 
 
 def test_final_successes_take_each_runs_last_episode():
@@ -108,7 +108,7 @@ def test_tables_read_the_single_sources():
 
 
 def test_one_colour_per_registry_variant_and_a_fixed_one_for_others():
-    from oymb import plots
+    from oymb.analysis import plots
 
     assert set(plots.VARIANT_COLOURS) == set(VARIANTS)
     assert len(set(plots.VARIANT_COLOURS.values())) == len(VARIANTS)
@@ -124,7 +124,7 @@ def test_curves_and_forest_show_every_variant_in_its_colour():
     matplotlib.use("Agg")
     from matplotlib.colors import to_hex
 
-    from oymb import plots
+    from oymb.analysis import plots
 
     finals = {v: [4.0 + i, 6.0 + i, 5.0 + i] for i, v in enumerate(reversed(list(VARIANTS)))}
     ax = plots.cumulative_successes(frame_of(finals), "robo-medium", "curves")
@@ -139,7 +139,7 @@ def test_curves_and_forest_show_every_variant_in_its_colour():
 
 
 def test_study_tables_compare_every_variant_and_named_pair_in_one_family_per_table():
-    from oymb.study_report import study_tables
+    from oymb.analysis.study_report import study_tables
 
     her = np.array([8.0, 10, 12, 9, 11])
     finals = {"her": her, "oymb": her * 1.2, "per": her + 1, "oymb-per": her * 0.9}

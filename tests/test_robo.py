@@ -10,7 +10,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import oymb  # noqa: F401  (registers the ids)
-from oymb import robo
+from oymb.envs import robo
 
 F, L, R = robo.FORWARD, robo.TURN_LEFT, robo.TURN_RIGHT
 IDS = {"easy": "oymb/RoboEasy-v0", "medium": "oymb/RoboMedium-v0", "hard": "oymb/RoboHard-v0"}

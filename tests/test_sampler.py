@@ -6,10 +6,10 @@ from conftest import make_memory, rows
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from oymb.buffer import HER, REAL
-from oymb.config import TrainConfig
-from oymb.sampler import OYMBSampler, UniformSampler, draw
-from oymb.schedules import FIGURE1_SCHEDULE, EpsilonSchedule, ManualSchedule, MultiplicativeSchedule
+from oymb.core.buffer import HER, REAL
+from oymb.core.sampler import OYMBSampler, UniformSampler, draw
+from oymb.core.schedules import FIGURE1_SCHEDULE, EpsilonSchedule, ManualSchedule, MultiplicativeSchedule
+from oymb.training.config import TrainConfig
 
 
 def filled(env, real: int, her: int, zeros: int):

@@ -13,7 +13,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.envs import BitFlippingEnv
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-from oymb.sb3 import REAL_SPLITS, Composition, OYMBReplayBuffer, box
+from oymb.integrations.sb3 import REAL_SPLITS, Composition, OYMBReplayBuffer, box
 
 N_BITS = 4
 SMALL = dict(policy_kwargs=dict(net_arch=[32]), learning_starts=40, batch_size=16, buffer_size=1000,
@@ -181,8 +181,8 @@ def test_saving_and_loading_keeps_pools_and_lambda(tmp_path):
 
 
 def test_box_agrees_with_the_lockstep_samplers_rule():
-    from oymb.buffer import HER, REAL
-    from oymb.sampler import composition_counts
+    from oymb.core.buffer import HER, REAL
+    from oymb.core.sampler import composition_counts
 
     class Pools:  # the counts composition_counts reads from a memory
         def __init__(self, real, her):
@@ -267,7 +267,7 @@ def scanned_pools(buffer):
 def reference_sample(buffer, batch_size):
     """``OYMBReplayBuffer.sample`` as it was when it scanned the buffer on every call (the rest
     from ``HerReplayBuffer.sample`` itself): the batch and the drawn (slot, env) indices."""
-    from oymb.sb3 import concatenate
+    from oymb.integrations.sb3 import concatenate
 
     real_pool, weights = scanned_pools(buffer)
     relabelled_pool = np.flatnonzero(weights)

@@ -2,7 +2,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from oymb.sb3_plots import cumulative_by_step, mean_band, step_grid, successes_by_step
+from oymb.analysis.sb3_plots import cumulative_by_step, mean_band, step_grid, successes_by_step
 
 
 def episodes() -> pd.DataFrame:

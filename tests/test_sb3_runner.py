@@ -1,4 +1,4 @@
-"""The sb3 runner (oymb/sb3_runner.py): its rows, its fingerprint, and SAC on FetchReach-v4 when
+"""The sb3 runner (oymb/experiments/sb3_runner.py): its rows, its fingerprint, and SAC on FetchReach-v4 when
 the robotics extra is installed."""
 
 import importlib.util
@@ -7,16 +7,16 @@ from pathlib import Path
 
 import pytest
 
-from oymb.jobs import RUNNERS, identity
-from oymb.provenance import code_fingerprint, module_sources
-from oymb.sb3_runner import SB3Config, train
-from oymb.study import load_study
+from oymb.experiments.jobs import RUNNERS, identity
+from oymb.experiments.provenance import code_fingerprint, module_sources
+from oymb.experiments.sb3_runner import SB3Config, train
+from oymb.experiments.study import load_study
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_the_sb3_fingerprint_covers_the_runner_the_buffer_and_the_sb3_version_not_the_trainer():
-    names = {p.name for p in module_sources("sb3_runner")}
+    names = {p.name for p in module_sources("experiments.sb3_runner")}
     assert {"sb3_runner.py", "sb3.py", "schedules.py", "__init__.py"} <= names
     assert not names & {"trainer.py", "jobs.py", "study.py", "provenance.py", "config.py"}
     config = SB3Config("DQN", "BitFlippingEnv", 100)

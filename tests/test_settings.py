@@ -6,13 +6,13 @@ import sys
 
 import pytest
 
-from oymb import variants
 from oymb.cli import build_parser
-from oymb.config import TrainConfig, settings
-from oymb.result_files import csv_bytes
-from oymb.sampler import UniformSampler
-from oymb.study import CELL_KEYS, load_study
-from oymb.trainer import LockstepTrainer
+from oymb.core import variants
+from oymb.core.sampler import UniformSampler
+from oymb.experiments.result_files import csv_bytes
+from oymb.experiments.study import CELL_KEYS, load_study
+from oymb.training.config import TrainConfig, settings
+from oymb.training.trainer import LockstepTrainer
 
 RUN_ONLY = {"--threads", "--checkpoint-every", "--out", "--replace-stale", "--help"}
 """Flags of how a job runs, not of what it computes: not settings."""

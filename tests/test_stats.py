@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from oymb.paper import AT_LEAST_AS_WELL, CLAIMS, HELPS, Claim
-from oymb.stats import ALPHA, MARGIN, Comparison, decide, holm, threshold
+from oymb.analysis.paper import AT_LEAST_AS_WELL, CLAIMS, HELPS, Claim
+from oymb.analysis.stats import ALPHA, MARGIN, Comparison, decide, holm, threshold
 
 NAN = math.nan
 

@@ -14,10 +14,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from oymb.config import TrainConfig
-from oymb.result_files import csv_bytes
-from oymb.study import LOCAL_ONLY, Cell, StudyError, arm_name, load_study, plan, run_study
-from oymb.trainer import LockstepTrainer
+from oymb.experiments.result_files import csv_bytes
+from oymb.experiments.study import LOCAL_ONLY, Cell, StudyError, arm_name, load_study, plan, run_study
+from oymb.training.config import TrainConfig
+from oymb.training.trainer import LockstepTrainer
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -103,7 +103,7 @@ def test_a_bad_sb3_cell_is_exit_2_before_anything_starts(tmp_path):
 
 def test_a_study_without_sb3_cells_never_imports_stable_baselines3(tmp_path):
     check = ("import sys\nfrom pathlib import Path\n"
-             "from oymb.study import finished, job_paths, load_study, plan\n"
+             "from oymb.experiments.study import finished, job_paths, load_study, plan\n"
              f"cells = load_study({str(ROOT / 'studies' / 'beyond.toml')!r})\n"
              "jobs = [j for arm in plan(cells, 10).values() for j in arm]\n"
              f"assert not any(finished(*job_paths(Path({str(tmp_path)!r}), j), j.config) for j in jobs)\n"
@@ -168,7 +168,7 @@ def in_this_process(cell: Cell) -> pd.DataFrame:
     """The cell's rows trained here, in one process: one lockstep job, or every SB3 run."""
     if cell.runner == "lockstep":
         return one_process(cell.config)
-    from oymb import sb3_runner
+    from oymb.experiments import sb3_runner
 
     frames = [one_thread(lambda arm=arm: sb3_runner.train(arm)[0]) for arm in cell.arms]
     return pd.concat(frames).sort_values(["variant", "run", "episode"], kind="stable").reset_index(drop=True)
@@ -182,7 +182,7 @@ def sb3_by_hand(cell: Cell) -> pd.DataFrame:
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.envs import BitFlippingEnv
 
-    from oymb.sb3 import OYMBReplayBuffer
+    from oymb.integrations.sb3 import OYMBReplayBuffer
 
     class Episodes(BaseCallback):
         def __init__(self):

@@ -2,7 +2,7 @@
 
 import pytest
 
-from oymb.tasks import PAPER_TASKS, TASKS, get_task, make_goal_env
+from oymb.envs.tasks import PAPER_TASKS, TASKS, get_task, make_goal_env
 
 TABLE3 = {  # name: (episode length, episodes, runs, lambda, delta, lambda limit)
     "lunarlander": (1000, 1000, 15, 0.65, 0.996, 0.01),

@@ -5,13 +5,13 @@ import pandas as pd
 import pytest
 import torch
 
-from oymb.config import TrainConfig, agent_seed
-from oymb.divergence import DivergenceError
-from oymb.episodes import COLUMNS
-from oymb.result_files import csv_bytes
-from oymb.run import train
-from oymb.tasks import make_goal_env
-from oymb.trainer import LockstepTrainer
+from oymb.envs.tasks import make_goal_env
+from oymb.experiments.result_files import csv_bytes
+from oymb.experiments.run import train
+from oymb.training.config import TrainConfig, agent_seed
+from oymb.training.divergence import DivergenceError
+from oymb.training.episodes import COLUMNS
+from oymb.training.trainer import LockstepTrainer
 
 
 def agent_params(trainer: LockstepTrainer, agent: int) -> list[torch.Tensor]:

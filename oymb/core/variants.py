@@ -3,7 +3,7 @@
 A variant is what a job trains besides the shared DQN + HER machinery: the sampler that picks
 its minibatches (docs/design.md, "Samplers"). The trainer, the reference agent, the study, the
 reports and the plots ask this table; nothing else names a variant. Adding a sampler is a new
-class (``oymb.sampler`` shows the interface) and one entry here (docs/design.md, "Adding a
+class (``oymb.core.sampler`` shows the interface) and one entry here (docs/design.md, "Adding a
 sampler").
 """
 
@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from oymb.per import OYMBPrioritisedSampler, PrioritisedSampler
-from oymb.sampler import OYMBSampler, Sampler, UniformSampler
+from oymb.core.per import OYMBPrioritisedSampler, PrioritisedSampler
+from oymb.core.sampler import OYMBSampler, Sampler, UniformSampler
 
 SAMPLER_SETTINGS = ("lam", "delta", "lam_limit", "per_alpha", "per_beta", "per_eps")
 """The config fields that only some samplers read; a variant lists the ones it depends on."""

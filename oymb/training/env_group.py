@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from oymb.tasks import get_task, make_goal_env
+from oymb.envs.tasks import get_task, make_goal_env
 
 
 class EnvRandom(np.random.Generator):

@@ -1,7 +1,7 @@
 """A lockstep training job with files: results, checkpoints, resume, one writer, signals.
 
 Its identity (config and code fingerprint: when saved results or a checkpoint are reused) is
-the jobs layer's, ``oymb.jobs``, which a study's jobs share.
+the jobs layer's, ``oymb.experiments.jobs``, which a study's jobs share.
 
 ``train(config, out)`` writes ``<out>/<task>.csv`` and ``<out>/<task>.json`` when, and only when,
 every run has finished. While it trains it checkpoints into ``<out>/.<task>.checkpoint/`` every
@@ -24,13 +24,13 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
-from oymb.checkpoint import CheckpointError, Checkpoints
-from oymb.config import TrainConfig
-from oymb.jobs import identity, same_job
-from oymb.lock import FolderLock, LockedError
-from oymb.provenance import provenance
-from oymb.result_files import ResultError, read_verified_csv, write_result
-from oymb.trainer import LockstepTrainer
+from oymb.experiments.checkpoint import CheckpointError, Checkpoints
+from oymb.experiments.jobs import identity, same_job
+from oymb.experiments.lock import FolderLock, LockedError
+from oymb.experiments.provenance import provenance
+from oymb.experiments.result_files import ResultError, read_verified_csv, write_result
+from oymb.training.config import TrainConfig
+from oymb.training.trainer import LockstepTrainer
 
 DEFAULT_THREADS = 1
 """Torch intra-op threads for training: one is fastest on a 2-vCPU machine and lets

@@ -1,13 +1,13 @@
 """What the paper claims (docs/design.md, "Claims and verdicts"): compared against, never tuned towards.
 
-The verdicts themselves come from ``oymb.stats.decide``, the one decision rule of every table.
+The verdicts themselves come from ``oymb.analysis.stats.decide``, the one decision rule of every table.
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
-from oymb.variants import BASELINE
+from oymb.core.variants import BASELINE
 
 
 class Claim(NamedTuple):

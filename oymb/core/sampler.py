@@ -1,9 +1,9 @@
 """Minibatch samplers (docs/design.md, "Samplers" and "The OYMB box").
 
-A sampler only chooses indices into a :class:`~oymb.buffer.HerReplayMemory`; the memory's
+A sampler only chooses indices into a :class:`~oymb.core.buffer.HerReplayMemory`; the memory's
 ``gather`` fetches them (as Stable-Baselines3's buffers separate ``sample`` from gathering).
 Each job's agents are grouped by variant, and each group has one sampler: ``UniformSampler``
-(vanilla HER) and ``OYMBSampler`` (the OYMB box) here, the prioritised ones in ``oymb.per``.
+(vanilla HER) and ``OYMBSampler`` (the OYMB box) here, the prioritised ones in ``oymb.core.per``.
 Each draw reports its composition.
 """
 
@@ -13,8 +13,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from oymb.buffer import HER, REAL, HerReplayMemory
-from oymb.schedules import Schedule
+from oymb.core.buffer import HER, REAL, HerReplayMemory
+from oymb.core.schedules import Schedule
 
 
 class Draw(NamedTuple):

@@ -2,8 +2,8 @@
 
 A study file names its cells (README.md, "Running a study on a cluster", shows one). A cell is
 a lockstep cell (a task of the task table, ``TrainConfig``'s settings) or, with ``runner =
-"sb3"``, a Stable-Baselines3 cell (``oymb.sb3_runner.SB3Config``); ``oymb.jobs`` holds what the
-two runners differ in. Each variant of a cell is an *arm*: the variant with the settings it
+"sb3"``, a Stable-Baselines3 cell (``oymb.experiments.sb3_runner.SB3Config``); ``oymb.experiments.jobs``
+holds what the two runners differ in. Each variant of a cell is an *arm*: the variant with the settings it
 depends on (a HER arm does not depend on lambda's schedule). Cells that share an arm share its
 runs, so a HER baseline is trained once for every cell that compares against it. Every arm's
 runs are split into jobs of at most ``chunk_runs`` runs (one run per SB3 job), each a Ray task
@@ -30,10 +30,10 @@ from pathlib import Path
 import pandas as pd
 from tqdm.auto import tqdm
 
-from oymb.jobs import RUNNERS, Job, identity, run_job, runner_of, same_job
-from oymb.lock import FolderLock
-from oymb.provenance import provenance
-from oymb.result_files import read_verified_csv, write_json, write_result
+from oymb.experiments.jobs import RUNNERS, Job, identity, run_job, runner_of, same_job
+from oymb.experiments.lock import FolderLock
+from oymb.experiments.provenance import provenance
+from oymb.experiments.result_files import read_verified_csv, write_json, write_result
 
 CELL_KEYS = RUNNERS["lockstep"].keys
 """What a lockstep cell may set (every ``TrainConfig`` setting but ``first_run``); everything

@@ -3,14 +3,14 @@
 A study cell with ``runner = "sb3"`` is an ``SB3Config``: an algorithm (DQN, SAC, TD3 or DDPG),
 a gymnasium goal env id or SB3's ``BitFlippingEnv``, the HER settings, OYMB's schedule and the
 algorithm's own arguments (README.md, "Running a study on a cluster"). Variant ``her`` trains
-with SB3's ``HerReplayBuffer``, ``oymb`` with ``oymb.sb3.OYMBReplayBuffer``; run i is SB3's
+with SB3's ``HerReplayBuffer``, ``oymb`` with ``oymb.integrations.sb3.OYMBReplayBuffer``; run i is SB3's
 ``seed + i``. A run's rows are its finished training episodes: when each ended (SB3's
 ``num_timesteps``, all environments together), its ``info["is_success"]``, the running count
 of successes and the make-up of the last minibatch sampled by then (OYMB only).
 
-This module is the root of the SB3 runs' code fingerprint (``oymb.jobs``), with ``oymb/sb3.py``
-and what they import, plus the SB3 version: it imports nothing of ``oymb`` but what decides a
-run's rows, and Stable-Baselines3 only when a run starts or a cell is checked.
+This module is the root of the SB3 runs' code fingerprint (``oymb.experiments.jobs``), with
+``oymb/integrations/sb3.py`` and what they import, plus the SB3 version: it imports nothing of
+``oymb`` but what decides a run's rows, and Stable-Baselines3 only when a run starts or a cell is checked.
 """
 
 from __future__ import annotations
@@ -192,7 +192,7 @@ def buffer(config: SB3Config, variant: str) -> tuple[type, dict]:
     """The replay buffer class and arguments of ``variant``."""
     from stable_baselines3 import HerReplayBuffer
 
-    from oymb.sb3 import OYMBReplayBuffer
+    from oymb.integrations.sb3 import OYMBReplayBuffer
 
     kwargs = {"n_sampled_goal": config.her_k, "goal_selection_strategy": config.her_strategy}
     if variant == "her":

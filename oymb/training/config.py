@@ -14,10 +14,10 @@ from functools import cache
 
 import numpy as np
 
-from oymb.buffer import HER_SUCCESS, STRATEGIES
-from oymb.schedules import EpsilonSchedule, MultiplicativeSchedule, Schedule
-from oymb.tasks import TASKS, Task, get_task
-from oymb.variants import DEFAULT_VARIANTS, SAMPLER_SETTINGS, VARIANTS, get_variant
+from oymb.core.buffer import HER_SUCCESS, STRATEGIES
+from oymb.core.schedules import EpsilonSchedule, MultiplicativeSchedule, Schedule
+from oymb.core.variants import DEFAULT_VARIANTS, SAMPLER_SETTINGS, VARIANTS, get_variant
+from oymb.envs.tasks import TASKS, Task, get_task
 
 
 def agent_seed(seed: int, run: int) -> int:

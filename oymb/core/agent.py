@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from oymb.buffer import Transitions
+from oymb.core.buffer import Transitions
 
 RELU_BACKWARD = torch.ops.aten.threshold_backward
 """ReLU's gradient: zero where the ReLU's output is <= 0 (much faster than a boolean mask)."""

@@ -3,9 +3,9 @@
 Cells follow the naming of ``studies/beyond.toml``: ``A-<task>`` (the paper's settings),
 ``B-<task>-horizon-<h>`` (epsilon horizon), ``C-<task>-lam-<lambda>`` (constant lambda) and
 ``D-<task>-future`` (HER's "future" strategy). Every comparison is a variant of the cell
-against the baseline (``oymb.variants.BASELINE`` unless named) on the same seeds, plus any
-pair the caller names, by final cumulative real-goal successes (``oymb.report.compared``); each
-table is one Holm family, judged by ``oymb.stats.decide``.
+against the baseline (``oymb.core.variants.BASELINE`` unless named) on the same seeds, plus any
+pair the caller names, by final cumulative real-goal successes (``oymb.analysis.report.compared``); each
+table is one Holm family, judged by ``oymb.analysis.stats.decide``.
 """
 
 from __future__ import annotations
@@ -17,11 +17,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from oymb.paper import AT_LEAST_AS_WELL, HELPS
-from oymb.report import compared, judged
-from oymb.result_files import read_verified_csv
-from oymb.study import Cell, cell_paths, load_study
-from oymb.variants import BASELINE
+from oymb.analysis.paper import AT_LEAST_AS_WELL, HELPS
+from oymb.analysis.report import compared, judged
+from oymb.core.variants import BASELINE
+from oymb.experiments.result_files import read_verified_csv
+from oymb.experiments.study import Cell, cell_paths, load_study
 
 NAMES = {
     "A": re.compile(r"^A-(?P<task>[a-z-]+)$"),

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from oymb.buffer import HER, REAL, HerReplayMemory
-from oymb.sampler import Draw, Sampler, composition_counts, pool_positions
+from oymb.core.buffer import HER, REAL, HerReplayMemory
+from oymb.core.sampler import Draw, Sampler, composition_counts, pool_positions
 
 
 class SumTrees:

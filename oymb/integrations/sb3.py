@@ -25,7 +25,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from stable_baselines3.her.goal_selection_strategy import GoalSelectionStrategy
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
-from oymb.schedules import MultiplicativeSchedule
+from oymb.core.schedules import MultiplicativeSchedule
 
 PAIR_CHUNK = 4096
 """Goal pairs handed to ``compute_reward`` at once when counting an episode's relabelled

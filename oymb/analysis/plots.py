@@ -8,10 +8,10 @@ import matplotlib.pyplot as plt
 import pandas as pd
 import seaborn as sns
 
-from oymb import robo
-from oymb.paper import PAPER_VARIANT
-from oymb.report import in_order
-from oymb.variants import BASELINE, VARIANTS
+from oymb.analysis.paper import PAPER_VARIANT
+from oymb.analysis.report import in_order
+from oymb.core.variants import BASELINE, VARIANTS
+from oymb.envs import robo
 
 PALETTE = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#F0E442", "#000000")
 """Okabe and Ito's colour-blind-safe palette: blue, vermillion, green, purple, orange, sky blue,

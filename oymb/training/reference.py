@@ -4,7 +4,7 @@ uniformly, by the OYMB box, by prioritised replay, or by the box with the rest p
 Read this first (docs/design.md says why each choice). It is one loop in the manner of
 CleanRL's ``dqn.py``: an ``nn.Module``, ``torch.optim.Adam`` and autograd, on the project's own
 memory (``HerReplayMemory``) and box (``draw``), with prioritised replay kept in a plain array
-(``Priorities``). ``oymb.trainer`` computes the same thing for many agents at once, with
+(``Priorities``). ``oymb.training.trainer`` computes the same thing for many agents at once, with
 speed-ups; ``tests/test_reference.py`` trains both from one seed and checks that actions,
 losses and weights agree.
 """
@@ -19,14 +19,14 @@ import pandas as pd
 import torch
 from torch import nn
 
-from oymb.buffer import HerReplayMemory
-from oymb.config import TrainConfig, agent_seed
-from oymb.dqn_stack import init_layers
-from oymb.episodes import COLUMNS, PRIORITISED_COLUMNS, STEP_MEANS
-from oymb.sampler import draw
-from oymb.schedules import Schedule
-from oymb.tasks import make_goal_env
-from oymb.variants import get_variant
+from oymb.core.agent import init_layers
+from oymb.core.buffer import HerReplayMemory
+from oymb.core.sampler import draw
+from oymb.core.schedules import Schedule
+from oymb.core.variants import get_variant
+from oymb.envs.tasks import make_goal_env
+from oymb.training.config import TrainConfig, agent_seed
+from oymb.training.episodes import COLUMNS, PRIORITISED_COLUMNS, STEP_MEANS
 
 
 class QNetwork(nn.Module):

@@ -1,8 +1,8 @@
 """Tables of the report, computed from the results files (never typed).
 
-Every comparison is a variant against a baseline (``oymb.variants.BASELINE`` unless named) on
+Every comparison is a variant against a baseline (``oymb.core.variants.BASELINE`` unless named) on
 the same seeds, by final cumulative real-goal successes; a table's comparisons are judged in
-families by ``oymb.stats.decide`` (docs/design.md, "Statistics").
+families by ``oymb.analysis.stats.decide`` (docs/design.md, "Statistics").
 """
 
 from __future__ import annotations
@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from oymb import robo
-from oymb.paper import HELPS, Claim, claim_for, is_paper_claim
-from oymb.result_files import atomic_write_text, read_verified_csv, write_csv
-from oymb.stats import compare, decide, runs_to_settle, threshold
-from oymb.tasks import PAPER_TASKS, TASKS
-from oymb.variants import BASELINE, VARIANTS
+from oymb.analysis.paper import HELPS, Claim, claim_for, is_paper_claim
+from oymb.analysis.stats import compare, decide, runs_to_settle, threshold
+from oymb.core.variants import BASELINE, VARIANTS
+from oymb.envs import robo
+from oymb.envs.tasks import PAPER_TASKS, TASKS
+from oymb.experiments.result_files import atomic_write_text, read_verified_csv, write_csv
 
 PAPER_FAMILY = "paper claims"
 """The Holm family of the paper-scale table's five claims (its other comparisons are "other")."""

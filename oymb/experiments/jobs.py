@@ -1,7 +1,7 @@
 """Jobs: what ``train`` and a study both mean by a job, whatever runs it.
 
 A job is a config and the *runner* that trains it: ``lockstep`` (a ``TrainConfig``, today's
-trainer, every variant in lockstep) or ``sb3`` (an ``oymb.sb3_runner.SB3Config``: one
+trainer, every variant in lockstep) or ``sb3`` (an ``oymb.experiments.sb3_runner.SB3Config``: one
 Stable-Baselines3 run per seed). A config names its runner (``config.runner``; a
 ``TrainConfig`` has none and is ``lockstep``). Its *identity* is its config and its runner's
 code fingerprint: a saved result is reused only when both match. A runner is one small object
@@ -22,9 +22,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from oymb.config import ResolvedConfig, TrainConfig, replace_config, settings
-from oymb.provenance import code_fingerprint, sources_fingerprint
-from oymb.result_files import csv_bytes
+from oymb.experiments.provenance import code_fingerprint, sources_fingerprint
+from oymb.experiments.result_files import csv_bytes
+from oymb.training.config import ResolvedConfig, TrainConfig, replace_config, settings
 
 JOB_THREADS = 1
 """Torch threads of a job in a study (one job per CPU)."""
@@ -74,7 +74,7 @@ class Lockstep:
         return int(frame.steps.sum())
 
     def train(self, config: ResolvedConfig) -> tuple[pd.DataFrame, int]:
-        from oymb.trainer import LockstepTrainer
+        from oymb.training.trainer import LockstepTrainer
 
         trainer = LockstepTrainer(config)
         try:
@@ -94,12 +94,12 @@ class SB3:
     sort = ["variant", "run", "episode"]
 
     def from_spec(self, spec: dict):
-        from oymb import sb3_runner
+        from oymb.experiments import sb3_runner
 
         return sb3_runner.from_spec(spec)
 
     def from_dict(self, values: dict):
-        from oymb import sb3_runner
+        from oymb.experiments import sb3_runner
 
         return sb3_runner.from_dict(values)
 
@@ -123,12 +123,12 @@ class SB3:
         return int(frame.groupby(["variant", "run"]).timesteps.max().sum())
 
     def train(self, config) -> tuple[pd.DataFrame, int]:
-        from oymb import sb3_runner
+        from oymb.experiments import sb3_runner
 
         return sb3_runner.train(config)
 
     def fingerprint(self) -> str:
-        return sources_fingerprint("sb3_runner", ("stable-baselines3",))
+        return sources_fingerprint("experiments.sb3_runner", ("stable-baselines3",))
 
 
 RUNNERS = {runner.name: runner for runner in (Lockstep(), SB3())}

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import gymnasium as gym
 
-from oymb.goal_envs import (
+from oymb.envs.goal_envs import (
     GoalEnv,
     LunarLanderGentleGoalEnv,
     LunarLanderGoalEnv,
@@ -110,7 +110,7 @@ def register_robo() -> None:
         if task.env_id in ROBO_GOALS and task.env_id not in gym.registry:
             gym.register(
                 id=task.env_id,
-                entry_point="oymb.robo:RoboEnv",
+                entry_point="oymb.envs.robo:RoboEnv",
                 kwargs={"goal": ROBO_GOALS[task.env_id]},
                 max_episode_steps=task.episode_length,
             )

@@ -1,7 +1,7 @@
 """Provenance: the training-code fingerprint, the git commit and the versions a result was made with.
 
-Run as a script (``python oymb/provenance.py``) it lists the training sources, one per line,
-for the Makefile; that path imports nothing but the standard library.
+Run as a script (``python oymb/experiments/provenance.py``) it lists the training sources, one per
+line, for the Makefile; that path imports nothing but the standard library.
 """
 
 from __future__ import annotations
@@ -15,37 +15,52 @@ import sys
 from importlib import metadata
 from pathlib import Path
 
-PACKAGE_DIR = Path(__file__).resolve().parent
-TRAINING_ROOT = "trainer"
-"""The module whose code, with everything it imports from ``oymb``, decides a training result."""
+PACKAGE_DIR = Path(__file__).resolve().parents[1]
+TRAINING_ROOT = "training.trainer"
+"""The module (its name under ``oymb``) whose code, with everything it imports from ``oymb``,
+decides a training result."""
 VERSIONED_PACKAGES = ("oymb", "torch", "gymnasium", "numpy", "pandas", "box2d")
 
 
+def _source(name: str) -> Path | None:
+    """The source of module ``oymb.<name>`` (a subpackage's ``__init__.py``), if it has one."""
+    path = PACKAGE_DIR.joinpath(*name.split("."))
+    return next((p for p in (path.with_name(f"{path.name}.py"), path / "__init__.py") if p.is_file()), None)
+
+
 def _oymb_imports(path: Path) -> set[str]:
-    """The ``oymb`` modules that the source file ``path`` imports (as module names)."""
+    """The ``oymb`` modules that the source file ``path`` imports (as module names under ``oymb``).
+    A module it imports that has no source here (an old name, ``oymb/_aliases.py``) is an error:
+    the walk would miss the code behind it."""
     found = set()
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+            modules, names = [node.module], [f"{node.module}.{a.name}" for a in node.names]
         elif isinstance(node, ast.Import):
-            names = [a.name for a in node.names]
+            modules, names = [a.name for a in node.names], []
         else:
             continue
-        found.update(n.split(".", 1)[1] for n in names if n.startswith("oymb.") and
-                     (PACKAGE_DIR / f"{n.split('.', 1)[1]}.py").exists())
+        for n in modules + names:
+            if n.startswith("oymb."):
+                if _source(n.split(".", 1)[1]):
+                    found.add(n.split(".", 1)[1])
+                elif n in modules:
+                    raise ImportError(f"{path} imports {n}, which has no source here (an old name?)")
     return found
 
 
 def module_sources(root: str) -> list[Path]:
-    """The package's ``__init__`` (run on every import) and module ``root`` with every ``oymb``
-    module it imports, directly or not."""
+    """The package's ``__init__`` (run on every import) and module ``root`` (its name under
+    ``oymb``, e.g. ``training.trainer``) with every ``oymb`` module it imports, directly or not,
+    and the ``__init__`` of each subpackage they are in."""
     seen, todo = set(), [root, "__init__"]
     while todo:
         name = todo.pop()
         if name not in seen:
             seen.add(name)
-            todo.extend(_oymb_imports(PACKAGE_DIR / f"{name}.py"))
-    return sorted(PACKAGE_DIR / f"{name}.py" for name in seen)
+            todo.extend(_oymb_imports(_source(name)))
+            todo.extend(name.rsplit(".", up)[0] for up in range(1, name.count(".") + 1))
+    return sorted(_source(name) for name in seen)
 
 
 def training_sources() -> list[Path]:

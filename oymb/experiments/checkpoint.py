@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from oymb.result_files import ResultError, atomic_write_bytes
+from oymb.experiments.result_files import ResultError, atomic_write_bytes
 
 FORMAT = 2
 """The checkpoint format: 2 is npz + JSON (1 was pickles, never read)."""

@@ -9,10 +9,10 @@ do not. The job's target depends on the stamp alone, so a job, and every job aft
 exactly when its record says so, whatever order a clone wrote the files in. After a job has
 run, ``record`` writes its record. docs/design.md, "Make and results", says why.
 
-    python oymb/freshness.py check STAMP --inputs FILE... --outputs FILE... -- PARAMETER...
-    python oymb/freshness.py record STAMP
+    python oymb/experiments/freshness.py check STAMP --inputs FILE... --outputs FILE... -- PARAMETER...
+    python oymb/experiments/freshness.py record STAMP
 
-Standard library only, like ``oymb/provenance.py``: make runs it with any Python 3 and it
+Standard library only, like ``oymb/experiments/provenance.py``: make runs it with any Python 3 and it
 imports no training code.
 """
 
@@ -113,7 +113,7 @@ def record(stamp: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="oymb/freshness.py", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="oymb/experiments/freshness.py", description=__doc__.split("\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
     checking = commands.add_parser("check", help="date STAMP by whether the job must run")
     checking.add_argument("stamp", type=Path)

@@ -8,11 +8,11 @@ from contextlib import closing
 import numpy as np
 import pandas as pd
 
-from oymb.buffer import HER, REAL
-from oymb.config import TrainConfig
-from oymb.sampler import draw
-from oymb.schedules import Schedule
-from oymb.trainer import LockstepTrainer
+from oymb.core.buffer import HER, REAL
+from oymb.core.sampler import draw
+from oymb.core.schedules import Schedule
+from oymb.training.config import TrainConfig
+from oymb.training.trainer import LockstepTrainer
 
 
 def composition_trace(

@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from oymb import robo
+from oymb.envs import robo
 
 
 class IntDiscrete(spaces.Discrete):

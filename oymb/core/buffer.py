@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from oymb.goal_envs import GoalEnv
+from oymb.envs.goal_envs import GoalEnv
 
 NO_POOL, REAL, HER = 0, 1, 2
 POOL_NAMES = {REAL: "real", HER: "her"}

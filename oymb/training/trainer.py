@@ -1,9 +1,9 @@
 """Train every run of a task, under each of its variants, in one lockstep loop (docs/design.md,
-"Lockstep training"; the same algorithm for one agent, written plainly: ``oymb.reference``).
+"Lockstep training"; the same algorithm for one agent, written plainly: ``oymb.training.reference``).
 
 Agent ``a`` is one (variant, run) pair. At every lockstep step each unfinished agent acts in
 its own environment, stores the transition, draws a minibatch with its variant's sampler
-(``oymb.variants``) and all agents take one batched Adam step. Each agent has its own episode
+(``oymb.core.variants``) and all agents take one batched Adam step. Each agent has its own episode
 boundaries, epsilon, sampler state, target network and random stream, seeded from ``(seed,
 run)`` only, so run ``i`` is paired across variants and no agent depends on another.
 """
@@ -15,17 +15,17 @@ from collections.abc import Callable
 import numpy as np
 import pandas as pd
 
-from oymb.buffer import HerReplayMemory
-from oymb.config import TrainConfig, agent_seed
-from oymb.divergence import DivergenceGuard
-from oymb.dqn_stack import DQNStack
-from oymb.env_group import EnvGroup
-from oymb.episodes import EpisodeRecord
-from oymb.heap import HeapTrimmer
-from oymb.sampler import Draw, Sampler
-from oymb.schedules import Schedule
-from oymb.tasks import Task
-from oymb.variants import get_variant
+from oymb.core.agent import DQNStack
+from oymb.core.buffer import HerReplayMemory
+from oymb.core.sampler import Draw, Sampler
+from oymb.core.schedules import Schedule
+from oymb.core.variants import get_variant
+from oymb.envs.tasks import Task
+from oymb.training.config import TrainConfig, agent_seed
+from oymb.training.divergence import DivergenceGuard
+from oymb.training.env_group import EnvGroup
+from oymb.training.episodes import EpisodeRecord
+from oymb.training.heap import HeapTrimmer
 
 
 class AgentStreams:

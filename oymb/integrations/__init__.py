@@ -1,0 +1,1 @@
+"""OYMB in other libraries: Stable-Baselines3's replay buffer."""
