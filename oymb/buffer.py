@@ -154,7 +154,7 @@ class HerReplayMemory:
             step_of = np.repeat(np.arange(steps), self.her_k)
             future = rng.integers(step_of, steps) + 1  # an achieved goal of s_{t+1} .. s_T
             goals = achieved[future]
-        keep = ~np.all(goals == self.env.desired, axis=-1)
+        keep = ~np.all(goals == self.goal[agent, slots[0]], axis=-1)  # the episode's real goal
         step_of, goals = step_of[keep], goals[keep]
         if len(step_of) == 0:
             return

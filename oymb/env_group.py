@@ -43,8 +43,8 @@ class Stepped(NamedTuple):
     terminated: np.ndarray
     truncated: np.ndarray
     restarted: dict[int, tuple]
-    """Row -> (first observation, first achieved goal, random state before the reset) of
-    the episode that began after that row's episode ended."""
+    """Row -> (first observation, first achieved goal, desired goal, random state before the
+    reset) of the episode that began after that row's episode ended."""
 
 
 class EnvGroup:
@@ -70,11 +70,12 @@ class EnvGroup:
         """Whether each env has an episode in progress (False once its last one ended)."""
 
     def restart(self, i: int) -> tuple:
-        """Begin env i's next episode: (observation, achieved goal, random state before it)."""
+        """Begin env i's next episode: (observation, achieved goal, desired goal, random state
+        before it)."""
         state = self.envs[i].unwrapped.np_random.bit_generator.state
         obs, _ = self.envs[i].reset()
         self.env_states[i], self.steps[i], self.running[i] = state, 0, True
-        return obs["observation"], obs["achieved_goal"], state
+        return obs["observation"], obs["achieved_goal"], obs["desired_goal"], state
 
     def step(self, rows: np.ndarray, actions: np.ndarray, restart: np.ndarray) -> Stepped:
         """Step envs ``rows``; an env whose episode ends restarts if ``restart`` says so."""

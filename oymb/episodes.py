@@ -19,18 +19,29 @@ PRIORITISED_COLUMNS = ["weight", "beta"]
 weight and its beta (NaN in the other variants' rows)."""
 
 
+def goal_columns(goals: tuple[str, ...]) -> list[str]:
+    """Added to the results of a multi-goal task (``goals``, more than one): the episode's goal,
+    and per goal the mean share of each minibatch drawn from the real pool with that goal."""
+    return ["goal", *(f"real_fraction_{g}" for g in goals)] if len(goals) > 1 else []
+
+
 class EpisodeRecord:
     """Per agent: episodes finished, real-goal successes, the running episode's step sums,
     and a row for every finished episode."""
 
-    def __init__(self, task: str, agents: list[tuple[str, int]], prioritised: list[bool] | None = None):
+    def __init__(self, task: str, agents: list[tuple[str, int]], prioritised: list[bool] | None = None,
+                 goals: tuple[str, ...] = ()):
         """``prioritised``: which agents' draws carry importance weights (default: none); with
-        any, the rows gain ``PRIORITISED_COLUMNS``."""
+        any, the rows gain ``PRIORITISED_COLUMNS``. ``goals``: the task's goals; with several,
+        the rows gain ``goal_columns``."""
         n = len(agents)
         self.task, self.agents = task, agents
         self.prioritised = np.zeros(n, bool) if prioritised is None else np.asarray(prioritised, bool)
-        self.columns = COLUMNS + (PRIORITISED_COLUMNS if self.prioritised.any() else [])
-        self.step_means = list(STEP_MEANS) + (["weight"] if self.prioritised.any() else [])
+        self.goals = tuple(goals) if len(goals) > 1 else ()
+        self.columns = (COLUMNS + (PRIORITISED_COLUMNS if self.prioritised.any() else [])
+                        + goal_columns(self.goals))
+        self.step_means = (list(STEP_MEANS) + (["weight"] if self.prioritised.any() else [])
+                           + goal_columns(self.goals)[1:])
         self.episode = np.zeros(n, np.int64)
         """Episodes each agent has finished (the index of its running episode)."""
         self.successes = np.zeros(n, np.int64)
@@ -45,9 +56,9 @@ class EpisodeRecord:
         self.steps[agents] += 1
         self.sums[agents] += per_step
 
-    def finish(self, a: int, success: bool, epsilon: float, facts: dict) -> dict:
-        """Close agent ``a``'s running episode, played at ``epsilon``; ``facts`` are its
-        sampler's (``lam``, and ``beta`` if prioritised). Returns its row."""
+    def finish(self, a: int, success: bool, epsilon: float, facts: dict, goal: int = 0) -> dict:
+        """Close agent ``a``'s running episode, played at ``epsilon`` for goal number ``goal``;
+        ``facts`` are its sampler's (``lam``, and ``beta`` if prioritised). Returns its row."""
         variant, run = self.agents[a]
         steps, means = int(self.steps[a]), self.sums[a] / self.steps[a]
         self.successes[a] += int(success)
@@ -63,10 +74,12 @@ class EpisodeRecord:
             "lam": facts["lam"],
             **{name: float(m) for name, m in zip(self.step_means, means)},
         }
-        if len(self.columns) > len(COLUMNS):
+        if self.prioritised.any():
             row["beta"] = facts.get("beta", float("nan"))
             if not self.prioritised[a]:
                 row["weight"] = float("nan")
+        if self.goals:
+            row["goal"] = self.goals[goal]
         self.rows.append(row)
         self.episode[a] += 1
         self.steps[a], self.sums[a] = 0, 0.0

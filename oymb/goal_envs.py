@@ -3,7 +3,8 @@
 Each wrapper turns a task's environment into a ``Dict`` observation with keys ``observation``,
 ``achieved_goal`` and ``desired_goal``, gives a vectorised ``compute_reward`` (1 on success,
 else 0) and ``observation_for_goal``, which recomputes any goal-dependent observation feature
-for another goal (used by HER relabelling).
+for another goal (used by HER relabelling). A task's real goals are a finite set
+(``goal_set``): one goal for every task but ``robo-multi``, whose episode draws one of three.
 """
 
 from __future__ import annotations
@@ -56,13 +57,22 @@ class GoalEnv(gym.Wrapper):
         """The innermost environment (looked up once: ``unwrapped`` walks the wrappers)."""
         if isinstance(self.base.action_space, spaces.Discrete):
             self.base.action_space = IntDiscrete(self.base.action_space)
+        self._read_goal()
+        self._many_goals = len(self.goal_set()) > 1
+
+    def _read_goal(self) -> None:
         self.desired = self.real_goal(self.base)
         self.desired.flags.writeable = False
         self._desired = self.desired.tolist()  # Python floats: is_success runs every step
 
     def real_goal(self, env: gym.Env) -> np.ndarray:
-        """The task's real goal, read off the unwrapped environment."""
+        """The real goal of the running episode, read off the unwrapped environment."""
         raise NotImplementedError
+
+    def goal_set(self) -> np.ndarray:
+        """Every real goal the task can give an episode, one row each, in the task table's
+        order of its goals (``Task.goals``)."""
+        return self.desired[None].copy()
 
     def achieved_goal(self, obs: np.ndarray, terminated: bool) -> np.ndarray:
         """The goal the current state achieves."""
@@ -85,6 +95,8 @@ class GoalEnv(gym.Wrapper):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
+        if self._many_goals:  # the episode's own goal
+            self._read_goal()
         return self._dict(obs, self.achieved_goal(obs, False)), info
 
     def step(self, action):
@@ -94,6 +106,12 @@ class GoalEnv(gym.Wrapper):
         info["is_success"] = success
         terminated = terminated or (success and self.ends_on_success)
         return self._dict(obs, achieved), float(success), terminated, truncated, info
+
+
+def goal_ids(goals: np.ndarray, goal_set: np.ndarray) -> np.ndarray:
+    """The row of ``goal_set`` each goal (batched over leading axes) equals exactly, else -1."""
+    same = np.all(np.asarray(goals)[..., None, :] == goal_set, axis=-1)
+    return np.where(same.any(axis=-1), same.argmax(axis=-1), -1)
 
 
 class RoboGoalEnv(GoalEnv):
@@ -113,6 +131,9 @@ class RoboGoalEnv(GoalEnv):
 
     def is_success(self, achieved_goal: np.ndarray) -> bool:
         return achieved_goal.tolist() == self._desired
+
+    def goal_set(self) -> np.ndarray:
+        return np.array([robo.GOALS[name] for name in self.base.goal_names], np.float32)
 
     def observation_for_goal(self, obs: np.ndarray, achieved: np.ndarray, goal: np.ndarray):
         out = np.array(obs, dtype=np.float32, copy=True)

@@ -1,5 +1,6 @@
 """The paper's algorithm for one agent, written plainly: DQN + HER, its minibatches drawn
-uniformly, by the OYMB box, by prioritised replay, or by the box with the rest prioritised.
+uniformly, by the OYMB box (its real part pooled or split across goals), by prioritised
+replay, or by the box with the rest prioritised.
 
 Read this first (docs/design.md says why each choice). It is one loop in the manner of
 CleanRL's ``dqn.py``: an ``nn.Module``, ``torch.optim.Adam`` and autograd, on the project's own
@@ -22,7 +23,8 @@ from torch import nn
 from oymb.buffer import HerReplayMemory
 from oymb.config import TrainConfig, agent_seed
 from oymb.dqn_stack import init_layers
-from oymb.episodes import COLUMNS, PRIORITISED_COLUMNS, STEP_MEANS
+from oymb.episodes import COLUMNS, PRIORITISED_COLUMNS, STEP_MEANS, goal_columns
+from oymb.goal_envs import goal_ids
 from oymb.sampler import draw
 from oymb.schedules import Schedule
 from oymb.tasks import make_goal_env
@@ -101,12 +103,15 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
     task = config.spec
     uses_box = "lam" in get_variant(variant).settings  # OYMB's guaranteed share
     prioritised = get_variant(variant).prioritised
+    split = get_variant(variant).sampler.per_goal  # the real part split across the goals
     seed = agent_seed(config.seed, run)
     env = make_goal_env(config.task)
     spaces = env.observation_space
     low = np.concatenate([spaces["observation"].low, spaces["desired_goal"].low])
     high = np.concatenate([spaces["observation"].high, spaces["desired_goal"].high])
     n_actions = int(env.action_space.n)
+    goal_set = env.goal_set()  # the task's real goals: one, or robo-multi's three
+    many_goals = len(goal_set) > 1
     q_network = QNetwork(low, high, task.dqn.hidden, n_actions, seed)
     target_network = copy.deepcopy(q_network)
     optimizer = torch.optim.Adam(q_network.parameters(), lr=task.dqn.learning_rate)
@@ -124,8 +129,8 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
         beta = config.per_beta + (1 - config.per_beta) * min(1.0, episode / max(1, config.episodes - 1))
         obs, _ = env.reset(seed=seed if episode == 0 else None)
         memory.start_episode(0, obs["achieved_goal"])
-        goal = obs["desired_goal"]
-        sums, steps = np.zeros(5), 0
+        goal = obs["desired_goal"]  # this episode's real goal
+        sums, steps = np.zeros(5 + len(goal_set)), 0
         while True:
             u = rng.random(2 + B)  # explore?, the random action, the minibatch's uniforms
             if u[0] < epsilon(episode):
@@ -140,7 +145,7 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
                        np.array([terminated], np.float32), next_obs["achieved_goal"][None])
 
             # one Adam step on a minibatch: the OYMB box at lambda, the rest uniform or prioritised
-            drawn = draw(memory, np.array([lam]), u[None, 2:])
+            drawn = draw(memory, np.array([lam]), u[None, 2:], goal_set=goal_set if split else None)
             indices, weights = drawn.indices[0], np.ones(B)
             if prioritised:
                 priorities.admit(memory)
@@ -167,8 +172,9 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
 
             actions.append(action)
             losses.append(loss.item())
+            real_goal = goal_ids(batch.goal[0, : drawn.n_real[0]], goal_set)  # the real part's goals
             sums += (loss.item(), (batch.reward[0] > 0).mean(), drawn.n_real[0] / B, drawn.n_her[0] / B,
-                     weights.astype(np.float32).mean())
+                     weights.astype(np.float32).mean(), *np.bincount(real_goal, minlength=len(goal_set)) / B)
             steps += 1
             obs = next_obs
             if terminated or truncated:
@@ -183,8 +189,12 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
             "epsilon": float(epsilon(episode)), "lam": lam if uses_box else float("nan"),
             **dict(zip(STEP_MEANS, sums[:4] / steps)), "weight": sums[4] / steps, "beta": beta,
         })
+        if many_goals:  # which goal the episode had, and the real part's goals
+            names = task.goals
+            episode_goal = names[int(goal_ids(goal, goal_set))]
+            rows[-1].update(zip(goal_columns(names), (episode_goal, *sums[5:] / steps)))
         if uses_box:
             lam = float(schedule.next(np.array([lam]), np.array([episode + 1]))[0])
     env.close()
-    columns = COLUMNS + (PRIORITISED_COLUMNS if prioritised else [])
+    columns = COLUMNS + (PRIORITISED_COLUMNS if prioritised else []) + goal_columns(task.goals)
     return ReferenceRun(pd.DataFrame(rows, columns=columns), q_network, actions, losses)

@@ -79,7 +79,9 @@ class RoboEnv(gym.Env):
     ## Description
     The maze is ``MAZE``: row 0 is the top, column 0 the left, a cell is ``(row, col)``. The
     task (``goal``) picks which cell of ``GOALS`` is live: ``easy`` (1, 7) is a straight shot,
-    ``medium`` (3, 1) a U-turn, ``hard`` (8, 3) several corridors with dead ends.
+    ``medium`` (3, 1) a U-turn, ``hard`` (8, 3) several corridors with dead ends. Given several
+    names (``robo-multi``), each reset draws the episode's goal uniformly among them from the
+    env's own ``np_random``.
 
     ## Action Space
     ``Discrete(3)``: 0 forward one cell, 1 turn left, 2 turn right (90 degrees). Forward into a
@@ -103,27 +105,30 @@ class RoboEnv(gym.Env):
     Cell (1, 1) heading east, every episode.
 
     ## Episode End
-    Terminated on entering the goal cell. Truncated by the registered time limit: 150 steps for
-    easy and medium, 300 for hard.
+    Terminated on entering the episode's goal cell (another goal's cell is an open cell).
+    Truncated by the registered time limit: 150 steps for easy and medium, 300 for hard and
+    for the three goals together.
 
     ## Arguments
-    ``goal``: ``"easy"``, ``"medium"`` or ``"hard"``; ``render_mode``: ``None``, ``"rgb_array"``
+    ``goal``: ``"easy"``, ``"medium"`` or ``"hard"``, or a sequence of them (a goal drawn per
+    episode); ``render_mode``: ``None``, ``"rgb_array"``
     or ``"ansi"``.
     """
 
     metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}
     CELL_PIXELS = 32
 
-    def __init__(self, goal: str = "easy", render_mode: str | None = None):
-        if goal not in GOALS:
-            raise ValueError(f"unknown Robo goal {goal!r}; expected one of {sorted(GOALS)}")
+    def __init__(self, goal: str | tuple[str, ...] = "easy", render_mode: str | None = None):
+        self.goal_names = (goal,) if isinstance(goal, str) else tuple(goal)
+        for name in self.goal_names or ("",):
+            if name not in GOALS:
+                raise ValueError(f"unknown Robo goal {name!r}; expected one of {sorted(GOALS)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"unknown render_mode {render_mode!r}; expected one of "
                 f"{self.metadata['render_modes']} or None"
             )
-        self.goal_name = goal
-        self.goal = np.array(GOALS[goal], dtype=np.int64)
+        self._set_goal(self.goal_names[0])
         self.render_mode = render_mode
         self.action_space = spaces.Discrete(3)
         self.observation_space = spaces.Box(
@@ -133,6 +138,10 @@ class RoboEnv(gym.Env):
         )
         self.cell = np.array(START, dtype=np.int64)
         self.heading = START_HEADING
+
+    def _set_goal(self, name: str) -> None:
+        self.goal_name = name
+        self.goal = np.array(GOALS[name], dtype=np.int64)
 
     def _lidar(self) -> int:
         low, high = lidar_range(cells_to_wall(tuple(self.cell), self.heading))
@@ -147,6 +156,8 @@ class RoboEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        if len(self.goal_names) > 1:
+            self._set_goal(self.goal_names[int(self.np_random.integers(len(self.goal_names)))])
         self.cell = np.array(START, dtype=np.int64)
         self.heading = START_HEADING
         return self._obs(), self._info()

@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from oymb.buffer import HER, REAL, HerReplayMemory
+from oymb.goal_envs import goal_ids
 from oymb.schedules import Schedule
 
 
@@ -49,13 +50,16 @@ def composition_counts(
 
 
 def draw(
-    memory: HerReplayMemory, lam: np.ndarray, uniforms: np.ndarray, agents: np.ndarray | None = None
+    memory: HerReplayMemory, lam: np.ndarray, uniforms: np.ndarray, agents: np.ndarray | None = None,
+    goal_set: np.ndarray | None = None,
 ) -> Draw:
     """One OYMB minibatch per row of ``uniforms`` with per-row ``lam`` (0 gives vanilla HER's
     uniform draw); row i draws from agent ``agents[i]``'s memory (default: row i from agent i).
 
     ``uniforms`` in [0, 1), shape (rows, batch), is the only randomness: position j of a
-    row's batch maps its uniform into the real pool, the HER pool or the whole memory.
+    row's batch maps its uniform into the real pool, the HER pool or the whole memory. With
+    ``goal_set`` (the task's real goals, one per row), the real part is split across them by
+    ``split_real``.
     """
     rows = np.arange(memory.n_agents) if agents is None else np.asarray(agents)
     batch = uniforms.shape[1]
@@ -67,7 +71,34 @@ def draw(
             at = np.floor(uniforms * memory.count[kind][rows][:, None]).astype(np.int64)
             from_pool = memory.pool[kind][rows[:, None], at]
             indices = np.where(chosen, from_pool, indices)
+    if goal_set is not None and len(goal_set) > 1:
+        split_real(memory, indices, n_real, uniforms, rows, goal_set)
     return Draw(indices, n_real, n_her, n_uniform)
+
+
+def split_real(memory: HerReplayMemory, indices: np.ndarray, n_real: np.ndarray,
+               uniforms: np.ndarray, rows: np.ndarray, goal_set: np.ndarray) -> None:
+    """Redraw each row's real part (its first ``n_real`` positions) in place, split equally
+    across the goals of ``goal_set`` that have real successes in that agent's pool, in
+    ``goal_set``'s order: ``n_real // k`` each, and the remainder one each to the first goals
+    (docs/design.md, "Multiple goals"). Position j still uses its own uniform, mapped into its
+    goal's part of the real pool (kept in pool order), so with one such goal the draw is the
+    pooled one."""
+    for i in np.flatnonzero(n_real > 0):
+        a = rows[i]
+        slots = memory.pool[REAL][a, : memory.count[REAL][a]]
+        goal = goal_ids(memory.goal[a, slots], goal_set)
+        active = [g for g in range(len(goal_set)) if (goal == g).any()]
+        if len(active) < 2:
+            continue
+        each, remainder = divmod(int(n_real[i]), len(active))
+        start = 0
+        for k, g in enumerate(active):
+            share = each + (k < remainder)
+            own = slots[goal == g]
+            at = np.floor(uniforms[i, start : start + share] * len(own)).astype(np.int64)
+            indices[i, start : start + share] = own[at]
+            start += share
 
 
 def pool_positions(n_real: np.ndarray, n_her: np.ndarray, batch: int) -> tuple[np.ndarray, np.ndarray]:
@@ -89,6 +120,8 @@ class Sampler:
 
     prioritised = False
     """Whether draws carry importance weights (and rows record their mean and beta)."""
+    per_goal = False
+    """Whether the real part is split across the task's goals (``split_real``)."""
 
     def __init__(self, config, agents: np.ndarray, schedule: Schedule | None = None):
         self.config = config
@@ -153,3 +186,19 @@ class OYMBSampler(Sampler):
 
     def load_state_dict(self, state):
         self.lam[:] = state["lam"]
+
+
+class OYMBGoalsSampler(OYMBSampler):
+    """The OYMB box with its real part split equally across the goals that have real successes
+    (``split_real``); on a single-goal task, ``OYMBSampler``."""
+
+    per_goal = True
+
+    def __init__(self, config, agents, schedule=None):
+        super().__init__(config, agents, schedule)
+        self.goal_set: np.ndarray | None = None  # the task's goals, read off the memory's env
+
+    def sample(self, memory, uniforms, agents):
+        if self.goal_set is None:
+            self.goal_set = memory.env.goal_set()
+        return draw(memory, self.lam[self.local(agents)], uniforms, agents, self.goal_set)

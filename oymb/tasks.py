@@ -55,21 +55,29 @@ class Task:
     """OYMB's multiplicative change of lambda after each episode (paper Table 2)."""
     lam_limit: float
     """OYMB's floor (delta < 1) or cap (delta > 1) on lambda (paper Table 2)."""
+    goals: tuple[str, ...]
+    """The names of the real goals an episode can have (the env's ``goal_set``, in order): one,
+    but for ``robo-multi``, whose every reset draws one of three."""
     dqn: DQNSettings = field(default_factory=DQNSettings)
 
 
 TASKS: dict[str, Task] = {
     t.name: t
     for t in (
-        Task("lunarlander", "LunarLander-v3", LunarLanderGoalEnv, 1000, 1000, 15, 0.65, 0.996, 0.01),
-        Task("mountaincar", "MountainCar-v0", MountainCarGoalEnv, 250, 250, 10, 0.05, 1.0, 0.05),
-        Task("robo-easy", "oymb/RoboEasy-v0", RoboGoalEnv, 150, 250, 5, 0.25, 1.0, 0.25),
-        Task("robo-medium", "oymb/RoboMedium-v0", RoboGoalEnv, 150, 250, 5, 0.25, 1.0, 0.25),
-        Task("robo-hard", "oymb/RoboHard-v0", RoboGoalEnv, 300, 250, 5, 0.25, 1.0, 0.25),
+        Task("lunarlander", "LunarLander-v3", LunarLanderGoalEnv, 1000, 1000, 15, 0.65, 0.996, 0.01,
+             ("pad",)),
+        Task("mountaincar", "MountainCar-v0", MountainCarGoalEnv, 250, 250, 10, 0.05, 1.0, 0.05,
+             ("flag",)),
+        Task("robo-easy", "oymb/RoboEasy-v0", RoboGoalEnv, 150, 250, 5, 0.25, 1.0, 0.25, ("easy",)),
+        Task("robo-medium", "oymb/RoboMedium-v0", RoboGoalEnv, 150, 250, 5, 0.25, 1.0, 0.25,
+             ("medium",)),
+        Task("robo-hard", "oymb/RoboHard-v0", RoboGoalEnv, 300, 250, 5, 0.25, 1.0, 0.25, ("hard",)),
         Task("lunarlander-touchdown", "LunarLander-v3", LunarLanderTouchdownGoalEnv, 1000, 1000, 15,
-             0.65, 0.996, 0.01),
+             0.65, 0.996, 0.01, ("pad",)),
         Task("lunarlander-gentle", "LunarLander-v3", LunarLanderGentleGoalEnv, 1000, 1000, 15,
-             0.65, 0.996, 0.01),
+             0.65, 0.996, 0.01, ("pad",)),
+        Task("robo-multi", "oymb/RoboMulti-v0", RoboGoalEnv, 300, 250, 5, 0.25, 1.0, 0.25,
+             ("easy", "medium", "hard")),
     )
 }
 
@@ -79,9 +87,9 @@ PAPER_TASKS: tuple[str, ...] = (
 """The paper's five tasks (its Table 2); the other two are LunarLander under other success
 definitions (docs/design.md, "Three LunarLander successes")."""
 
-ROBO_GOALS: dict[str, str] = {"oymb/RoboEasy-v0": "easy", "oymb/RoboMedium-v0": "medium",
-                              "oymb/RoboHard-v0": "hard"}
-"""Gymnasium ids of the Robo tasks and the goal each one makes live."""
+MULTI_GOAL_TASKS: tuple[str, ...] = tuple(t.name for t in TASKS.values() if len(t.goals) > 1)
+"""Tasks whose episodes draw their goal from several (the question of docs/design.md,
+"Multiple goals"); their results record each episode's goal."""
 
 
 def get_task(name: str) -> Task:
@@ -105,12 +113,14 @@ def make_goal_env(name: str, render_mode: str | None = None) -> GoalEnv:
 
 
 def register_robo() -> None:
-    """Register the three Robo ids with their time limits from the task table."""
+    """Register the Robo ids (``oymb/Robo*-v0``) with their goals and time limits from the task
+    table."""
     for task in TASKS.values():
-        if task.env_id in ROBO_GOALS and task.env_id not in gym.registry:
+        if task.env_id.startswith("oymb/Robo") and task.env_id not in gym.registry:
+            goal = task.goals[0] if len(task.goals) == 1 else task.goals
             gym.register(
                 id=task.env_id,
                 entry_point="oymb.robo:RoboEnv",
-                kwargs={"goal": ROBO_GOALS[task.env_id]},
+                kwargs={"goal": goal},
                 max_episode_steps=task.episode_length,
             )

@@ -21,8 +21,9 @@ from oymb.divergence import DivergenceGuard
 from oymb.dqn_stack import DQNStack
 from oymb.env_group import EnvGroup
 from oymb.episodes import EpisodeRecord
+from oymb.goal_envs import goal_ids
 from oymb.heap import HeapTrimmer
-from oymb.sampler import Draw, Sampler
+from oymb.sampler import Draw, Sampler, pool_positions
 from oymb.schedules import Schedule
 from oymb.tasks import Task
 from oymb.variants import get_variant
@@ -138,13 +139,16 @@ class LockstepTrainer:
         self.epsilon = config.epsilon_schedule()
         self.samplers = SamplerGroups(config, len(runs), schedule)
         self.streams = AgentStreams(seeds, 2 + config.batch_size)
-        self.record = EpisodeRecord(config.task, self.agents, self.samplers.prioritised)
+        self.goal_set = probe.goal_set()
+        """The task's real goals, one per row (``Task.goals``'s order)."""
+        self.record = EpisodeRecord(config.task, self.agents, self.samplers.prioritised, self.task.goals)
         self.guard = DivergenceGuard(config.task, self.agents)
         self.heap = HeapTrimmer()
         self.obs = np.zeros((n, obs_space.shape[0]), np.float32)
-        self.goal = np.repeat(probe.desired[None], n, axis=0)
+        self.goal = np.zeros((n, goal_space.shape[0]), np.float32)
+        """Each agent's desired goal in its running episode."""
         for a in range(n):
-            self._begin(a, *self.envs.restart(a)[:2])
+            self._begin(a, *self.envs.restart(a)[:3])
 
     @property
     def finished(self) -> np.ndarray:
@@ -162,9 +166,9 @@ class LockstepTrainer:
     def successes(self) -> np.ndarray:
         return self.record.successes
 
-    def _begin(self, a: int, obs: np.ndarray, achieved: np.ndarray) -> None:
+    def _begin(self, a: int, obs: np.ndarray, achieved: np.ndarray, desired: np.ndarray) -> None:
         self.memory.start_episode(a, achieved)
-        self.obs[a] = obs
+        self.obs[a], self.goal[a] = obs, desired
 
     def _act(self, agents: np.ndarray, uniforms: np.ndarray) -> np.ndarray:
         """Epsilon-greedy actions of ``agents``: agent ``agents[i]`` explores when
@@ -205,6 +209,10 @@ class LockstepTrainer:
                     drawn.n_her / batch_size]
         if drawn.weights is not None:
             per_step.append(drawn.weights.mean(axis=1))
+        if self.record.goals:  # the real part's goals
+            real = pool_positions(drawn.n_real, np.zeros_like(drawn.n_real), batch_size)[0]
+            goal = goal_ids(batch.goal, self.goal_set)
+            per_step.extend(((goal == g) & real).mean(axis=1) for g in range(len(self.goal_set)))
         self.record.add_step(sel, np.stack(per_step, axis=1))
         self.obs[sel] = out.obs
         done = agents[ended]
@@ -213,7 +221,7 @@ class LockstepTrainer:
             self.dqn.sync_target(done)
             self.dqn.freeze(done[self.finished[done]])
         for j, begun in out.restarted.items():
-            self._begin(int(agents[j]), *begun[:2])
+            self._begin(int(agents[j]), *begun[:3])
         self.heap.tick()
         return rows
 
@@ -221,7 +229,8 @@ class LockstepTrainer:
         self.memory.end_episode(a, self.streams.rngs[a])
         episode = self.record.episode[a]
         sampler = self.samplers.of(a)
-        row = self.record.finish(a, success, float(self.epsilon(episode)), sampler.facts(a))
+        goal = int(goal_ids(self.goal[a], self.goal_set)) if self.record.goals else 0
+        row = self.record.finish(a, success, float(self.epsilon(episode)), sampler.facts(a), goal)
         sampler.end_episode(a, int(self.record.episode[a]))
         return row
 
@@ -259,4 +268,4 @@ class LockstepTrainer:
         for a, obs in self.envs.load_state_dict(last["envs"]).items():
             if not np.array_equal(obs, last["obs"][a]):
                 raise RuntimeError(f"replaying agent {a}'s episode did not reproduce its state")
-            self.obs[a] = obs
+            self.obs[a], self.goal[a] = obs, self.envs.envs[a].desired

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from oymb.per import OYMBPrioritisedSampler, PrioritisedSampler
-from oymb.sampler import OYMBSampler, Sampler, UniformSampler
+from oymb.sampler import OYMBGoalsSampler, OYMBSampler, Sampler, UniformSampler
 
 SAMPLER_SETTINGS = ("lam", "delta", "lam_limit", "per_alpha", "per_beta", "per_eps")
 """The config fields that only some samplers read; a variant lists the ones it depends on."""
@@ -44,6 +44,7 @@ VARIANTS: dict[str, Variant] = {
         Variant("oymb", "HER + OYMB", OYMBSampler, _LAMBDA),
         Variant("per", "HER + PER", PrioritisedSampler, _PER),
         Variant("oymb-per", "HER + OYMB + PER", OYMBPrioritisedSampler, _LAMBDA + _PER),
+        Variant("oymb-goals", "HER + OYMB per goal", OYMBGoalsSampler, _LAMBDA),
     )
 }
 """Every variant, in the order tables and figures show them."""

@@ -31,15 +31,18 @@ def lockstep_trace(config: TrainConfig | LockstepTrainer):
     return trainer, frame, actions, losses
 
 
-@pytest.mark.parametrize("task,episodes,variant,strategy", [
-    ("robo-medium", 3, "oymb", "final"),
-    ("mountaincar", 2, "her", "final"),
-    ("robo-hard", 2, "oymb", "future"),
-    ("lunarlander", 4, "oymb", "final"),
+@pytest.mark.parametrize("task,episodes,variant,strategy,run", [
+    ("robo-medium", 3, "oymb", "final", 0),
+    ("mountaincar", 2, "her", "final", 0),
+    ("robo-hard", 2, "oymb", "future", 0),
+    ("lunarlander", 4, "oymb", "final", 0),
+    ("robo-multi", 8, "oymb", "final", 0),
+    ("robo-multi", 8, "oymb-goals", "future", 20),  # real successes of two goals: a split
 ])
-def test_reference_agent_and_lockstep_trainer_agree(task, episodes, variant, strategy):
-    config = TrainConfig(task, runs=1, episodes=episodes, variants=(variant,), her_strategy=strategy)
-    reference = train_reference(config, run=0, variant=variant)
+def test_reference_agent_and_lockstep_trainer_agree(task, episodes, variant, strategy, run):
+    config = TrainConfig(task, runs=1, episodes=episodes, variants=(variant,), her_strategy=strategy,
+                         first_run=run)
+    reference = train_reference(config, run=run, variant=variant)
     trainer, frame, actions, losses = lockstep_trace(config)
     assert len(actions) >= 200  # a few hundred updates, greedy ones among them
     assert reference.actions == actions
@@ -48,10 +51,11 @@ def test_reference_agent_and_lockstep_trainer_agree(task, episodes, variant, str
     ours = [t for layer in layers for t in (layer.weight.detach().T, layer.bias.detach()[None])]
     for theirs, mine in zip(trainer.dqn.params, ours):
         torch.testing.assert_close(theirs[0], mine, rtol=1e-4, atol=1e-6)
-    exact = ["task", "variant", "run", "episode", "steps", "success", "cumulative_successes",
-             "epsilon", "lam", "nonzero_fraction", "real_fraction", "her_fraction"]
+    exact = [c for c in frame.columns if c != "loss"]
     assert list(reference.frame.columns) == list(frame.columns)
     pd.testing.assert_frame_equal(reference.frame[exact], frame[exact], check_dtype=False)
+    if variant == "oymb-goals":
+        assert (frame.real_fraction_medium > 0).any()
     np.testing.assert_allclose(reference.frame.loss, frame.loss, rtol=1e-4)
 
 

@@ -16,9 +16,10 @@ TABLE3 = {  # name: (episode length, episodes, runs, lambda, delta, lambda limit
 def test_task_table_is_the_papers_table():
     assert PAPER_TASKS == tuple(TABLE3)
     # the two other LunarLander success definitions train under LunarLander's settings
-    assert list(TASKS) == [*TABLE3, "lunarlander-touchdown", "lunarlander-gentle"]
+    # and robo-multi, the three Robo goals drawn per episode, under robo-hard's
+    assert list(TASKS) == [*TABLE3, "lunarlander-touchdown", "lunarlander-gentle", "robo-multi"]
     rows = {**TABLE3, "lunarlander-touchdown": TABLE3["lunarlander"],
-            "lunarlander-gentle": TABLE3["lunarlander"]}
+            "lunarlander-gentle": TABLE3["lunarlander"], "robo-multi": TABLE3["robo-hard"]}
     for name, row in rows.items():
         t = TASKS[name]
         assert (t.episode_length, t.episodes, t.runs, t.lam, t.delta, t.lam_limit) == row
