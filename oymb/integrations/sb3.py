@@ -58,7 +58,7 @@ def box(batch_size: int, lam: float, real_pool: int, relabelled_pool: int) -> Co
     """The paper's box: n = round(B lambda), n_real = min(n, real pool), n_relabelled = n - n_real.
 
     Rule for short pools: both pools are drawn from with replacement, so a short pool is
-    reused; an empty relabelled pool hands its share to the rest (as ``oymb.sampler`` does).
+    reused; an empty relabelled pool hands its share to the rest (as ``oymb.core.sampler`` does).
     """
     n = int(np.rint(batch_size * lam))
     real = min(n, real_pool)
