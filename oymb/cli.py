@@ -77,7 +77,7 @@ def variant_names(text: str) -> list[str]:
 
 PARSERS = {"positive": positive_int, "count": non_negative_int, "number": number, "choice": str,
            "names": variant_names}
-"""How each kind of setting (``oymb.config.setting``) is read from the command line."""
+"""How each kind of setting (``oymb.training.config.setting``) is read from the command line."""
 
 
 def add_setting(parser: argparse.ArgumentParser, setting: Setting) -> None:

@@ -14,7 +14,7 @@ class Claim(NamedTuple):
     text: str
     """The words a comparison is judged against (the paper's, for its five claims)."""
     kind: str
-    """"helps", "non-inferior" or "factor" (``oymb.stats.KINDS``)."""
+    """"helps", "non-inferior" or "factor" (``oymb.analysis.stats.KINDS``)."""
     factor: float = 1.0
     """The ratio of final real-goal successes (variant / baseline) the words amount to."""
 

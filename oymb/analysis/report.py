@@ -83,7 +83,7 @@ def comparison_row(variant_runs: np.ndarray, baseline_runs: np.ndarray, claim: C
 
 
 def judged(rows: list[dict]) -> pd.DataFrame:
-    """``comparison_row``s as a table, each family judged by ``oymb.stats.decide``: the
+    """``comparison_row``s as a table, each family judged by ``oymb.analysis.stats.decide``: the
     Holm-adjusted p, the verdict, the claim's verdict, and the runs to settle only where the
     claim's verdict is inconclusive."""
     rows = [dict(r) for r in rows]

@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-# the SB3 variants are the two buffers; the colours are oymb.plots' (HER blue, OYMB red), kept
+# the SB3 variants are the two buffers; the colours are oymb.analysis.plots' (HER blue, OYMB red), kept
 # here so that the SB3 notebook, which retrains, does not depend on the paper figures' module
 VARIANT_LABELS = {"her": "HerReplayBuffer", "oymb": "OYMBReplayBuffer"}
 VARIANT_COLOURS = {"her": "#1f77b4", "oymb": "#d62728"}

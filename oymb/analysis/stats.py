@@ -126,7 +126,7 @@ def holm(p_values) -> np.ndarray:
 
 
 class Claimed(Protocol):
-    """What ``decide`` reads of a claim (``oymb.paper.Claim`` is one)."""
+    """What ``decide`` reads of a claim (``oymb.analysis.paper.Claim`` is one)."""
 
     kind: str
     factor: float

@@ -88,7 +88,7 @@ class Lockstep:
 
 
 class SB3:
-    """One Stable-Baselines3 run per job (``oymb.sb3_runner``)."""
+    """One Stable-Baselines3 run per job (``oymb.experiments.sb3_runner``)."""
 
     name = "sb3"
     sort = ["variant", "run", "episode"]

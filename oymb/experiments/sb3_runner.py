@@ -21,6 +21,8 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 import pandas as pd
 
+from oymb.core.checks import check_counts
+
 ALGOS = {"DQN": "discrete", "SAC": "continuous", "TD3": "continuous", "DDPG": "continuous"}
 """The algorithms that take a HER buffer, and the actions each needs."""
 VARIANTS = {"her": "HerReplayBuffer", "oymb": "OYMBReplayBuffer"}
@@ -87,14 +89,7 @@ class SB3Config:
         """Raise ``ValueError`` naming the first bad value and what is accepted."""
         if self.algo not in ALGOS:
             raise ValueError(f"algo must be one of {tuple(ALGOS)}, got {self.algo!r}")
-        for name in ("timesteps", "n_envs", "runs", "her_k"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        for name in ("seed", "first_run"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-                raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
+        check_counts(self, ("timesteps", "n_envs", "runs", "her_k"), ("seed", "first_run"))
         names = self.variants
         if not names or set(names) - set(VARIANTS) or len(set(names)) < len(names):
             raise ValueError(f"variants must be a non-empty list drawn from {tuple(VARIANTS)} without "

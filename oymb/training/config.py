@@ -15,6 +15,7 @@ from functools import cache
 import numpy as np
 
 from oymb.core.buffer import HER_SUCCESS, STRATEGIES
+from oymb.core.checks import check_counts
 from oymb.core.schedules import EpsilonSchedule, MultiplicativeSchedule, Schedule
 from oymb.core.variants import DEFAULT_VARIANTS, SAMPLER_SETTINGS, VARIANTS, get_variant
 from oymb.envs.tasks import TASKS, Task, get_task
@@ -125,14 +126,7 @@ class ResolvedConfig(TrainConfig):
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first bad value and what is accepted."""
         task = get_task(self.task)
-        for name in ("runs", "episodes", "capacity", "batch_size", "her_k"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        for name in ("seed", "first_run"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-                raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
+        check_counts(self, ("runs", "episodes", "capacity", "batch_size", "her_k"), ("seed", "first_run"))
         if not isinstance(self.variants, tuple) or not self.variants:
             raise ValueError(f"variants must be a non-empty list of {tuple(VARIANTS)}, got {self.variants!r}")
         for name in self.variants:

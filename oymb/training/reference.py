@@ -98,7 +98,7 @@ class ReferenceRun(NamedTuple):
 
 def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
                     schedule: Schedule | None = None) -> ReferenceRun:
-    """Train run ``run`` of ``config`` under ``variant`` (a name in ``oymb.variants``) alone."""
+    """Train run ``run`` of ``config`` under ``variant`` (a name in ``oymb.core.variants``) alone."""
     config = config.resolve()
     task = config.spec
     uses_box = "lam" in get_variant(variant).settings  # OYMB's guaranteed share
