@@ -15,7 +15,11 @@ PAPERMILL = $(PY) -m papermill --no-progress-bar --log-output -k python3
 # the smoke pipeline: every notebook, a few short episodes
 SMOKE_TASK_ARGS := -p runs 2 -p episodes 3
 SMOKE_FIGURE1_ARGS := -p episodes 6 -p draws 20 -y "schedule_starts: [0, 2, 4]"
-SMOKE_SB3_ARGS := -p n_bits 4 -p timesteps 300 -p seeds 2
+SMOKE_SB3_ARGS := -p study studies/smoke.toml -p out build/smoke/study
+SMOKE_SB3_CELLS := study/S-sb3-bitflip-4
+# the code a Stable-Baselines3 run uses (what an SB3 job's fingerprint hashes)
+SB3_SOURCES := oymb/integrations/sb3.py oymb/core/schedules.py oymb/core/checks.py \
+	oymb/experiments/sb3_runner.py
 
 .PHONY: setup test lint pytest smoke reproduce study bench clean-smoke
 .DELETE_ON_ERROR:
@@ -70,10 +74,12 @@ ROBO_WRITES := figures/robo_maze.png tables/table1_lidar.csv tables/table1_lidar
 REPORT_WRITES := figures/figure3_lunarlander.png figures/figure3_mountaincar.png \
 	$(foreach t,easy medium hard,figures/figure4_robo-$(t).png) \
 	$(foreach t,table2_hyperparameters results,tables/$(t).csv tables/$(t).md)
-SB3_WRITES := results/sb3_bitflip.csv results/sb3_bitflip.json figures/sb3_bitflip.png \
-	tables/sb3_bitflip.csv tables/sb3_bitflip.md
+SB3_WRITES := figures/sb3_bitflip.png tables/sb3_bitflip.csv tables/sb3_bitflip.md
+SB3_CELLS := $(foreach c,final future,study-sb3/sb3-bitflip-15-$(c))
 
-# pipeline(ROOT, TASK_ARGS, FIGURE1_ARGS, SB3_ARGS): the jobs that build ROOT/{notebooks,results,figures,tables}
+# pipeline(ROOT, TASK_ARGS, FIGURE1_ARGS, SB3_ARGS, SB3_CELLS): the jobs that build
+# ROOT/{notebooks,results,figures,tables}; SB3_CELLS are the folders (under ROOT) of the SB3
+# study cells the sb3 notebook trains (as a study: finished jobs reused) and renders
 define pipeline
 $(foreach t,$(TASKS),$(eval $(call job,$(1),task-$(t),notebooks/task.ipynb,$(TRAINING_SOURCES),\
 	results/$(t).csv results/$(t).json,-p root $(1) -p task $(t) $(2))))
@@ -82,17 +88,20 @@ $(eval $(call job,$(1),figure1,notebooks/figure1.ipynb,$(TRAINING_SOURCES) oymb/
 $(eval $(call job,$(1),robo,notebooks/robo.ipynb,oymb/envs/robo.py $(ANALYSIS_SOURCES),$(ROBO_WRITES),-p root $(1)))
 $(eval $(call job,$(1),report,notebooks/report.ipynb,$(ANALYSIS_SOURCES),$(REPORT_WRITES),-p root $(1),$(TASK_JOBS)))
 # SB3's DQN with HerReplayBuffer against OYMBReplayBuffer (README.md, "OYMB in Stable-Baselines3")
-$(eval $(call job,$(1),sb3,notebooks/sb3.ipynb,oymb/integrations/sb3.py oymb/core/schedules.py \
-	oymb/analysis/stats.py oymb/analysis/report.py oymb/experiments/result_files.py \
-	oymb/analysis/sb3_plots.py,$(SB3_WRITES),-p root $(1) $(4)))
+$(eval $(call job,$(1),sb3,notebooks/sb3.ipynb,$(SB3_SOURCES) oymb/experiments/study.py \
+	oymb/experiments/jobs.py $(ANALYSIS_SOURCES) oymb/analysis/sb3_plots.py $(word 3,$(4)),\
+	$(SB3_WRITES) $(foreach c,$(5),$(c)/$(notdir $(c)).csv.gz $(c)/$(notdir $(c)).json),-p root $(1) $(4)))
 $(1)/all: $(foreach j,$(TASK_JOBS) figure1 robo report sb3,$(1)/notebooks/$(j).ipynb)
 endef
 
 # extra papermill arguments for the paper-scale task and Figure 1 notebooks, e.g.
 # "-p checkpoint_every 60"
 DATA_TASK_ARGS ?=
-$(eval $(call pipeline,data,$(DATA_TASK_ARGS),$(DATA_TASK_ARGS)))
-$(eval $(call pipeline,build/smoke,$(SMOKE_TASK_ARGS),$(SMOKE_FIGURE1_ARGS),$(SMOKE_SB3_ARGS)))
+DATA_SB3_ARGS := -p study studies/sb3.toml -p out data/study-sb3
+$(eval $(call pipeline,data,$(DATA_TASK_ARGS),$(DATA_TASK_ARGS),$(DATA_SB3_ARGS),$(SB3_CELLS)))
+$(eval $(call pipeline,build/smoke,$(SMOKE_TASK_ARGS),$(SMOKE_FIGURE1_ARGS),$(SMOKE_SB3_ARGS),$(SMOKE_SB3_CELLS)))
+# the smoke's sb3 notebook and its study share build/smoke/study: one at a time
+build/smoke/notebooks/sb3.ipynb: | build/smoke/study/.done
 
 reproduce: data/all
 smoke: build/smoke/all build/smoke/notebooks/study.ipynb

@@ -238,6 +238,9 @@ def test_the_smoke_study_runs_lockstep_and_sb3_cells_on_embedded_ray_and_a_rerun
     batch = oymb.batch_real + oymb.batch_relabelled + oymb.batch_rest
     assert batch.isin([0, 16]).all() and batch.iloc[-1] == 16  # 0: no minibatch sampled yet
     assert rows[rows.variant == "her"].batch_real.isna().all()
+    # each buffer's share of successful tuples, once minibatches are drawn
+    assert rows.batch_success.dropna().between(0, 1).all()
+    assert (rows.groupby("variant").batch_success.count() > 0).all()
 
 
 CLUSTER_STUDIES = {

@@ -184,34 +184,62 @@ def make_env(config: SB3Config):
 
 
 def buffer(config: SB3Config, variant: str) -> tuple[type, dict]:
-    """The replay buffer class and arguments of ``variant``."""
+    """The replay buffer class and arguments of ``variant``, counting successes (``counting``)."""
     from stable_baselines3 import HerReplayBuffer
 
     from oymb.integrations.sb3 import OYMBReplayBuffer
 
     kwargs = {"n_sampled_goal": config.her_k, "goal_selection_strategy": config.her_strategy}
     if variant == "her":
-        return HerReplayBuffer, kwargs
-    return OYMBReplayBuffer, {**kwargs, "lam": config.lam, "delta": config.delta,
-                              "lam_limit": config.lam_limit, "real_split": config.real_split}
+        return counting(HerReplayBuffer), kwargs
+    return counting(OYMBReplayBuffer), {**kwargs, "lam": config.lam, "delta": config.delta,
+                                        "lam_limit": config.lam_limit, "real_split": config.real_split}
+
+
+def counting(buffer_class: type) -> type:
+    """``buffer_class`` that also counts the successful tuples of its minibatches (reward equal
+    to that of reaching the goal exactly, ``compute_reward(g, g)``, the test ``OYMBReplayBuffer``
+    uses): how dense in successes HER's own batches are. It draws nothing, so every batch is
+    the one ``buffer_class`` draws."""
+
+    class Counting(buffer_class):
+        def sample(self, batch_size, env=None):
+            samples = super().sample(batch_size, env)
+            goals = samples.observations["desired_goal"].cpu().numpy()
+            success = self.env.env_method("compute_reward", goals, goals, [{}] * len(goals), indices=[0])[0]
+            rewards = samples.rewards.cpu().numpy().reshape(-1)
+            self.drawn_successes = getattr(self, "drawn_successes", 0) + int((rewards == success).sum())
+            self.drawn = getattr(self, "drawn", 0) + len(rewards)
+            return samples
+
+    Counting.__name__ = Counting.__qualname__ = buffer_class.__name__
+    return Counting
 
 
 def episode_recorder():
     """An SB3 callback recording each finished training episode (in environment order within a
-    step): the steps so far, ``is_success`` and the buffer's last minibatch make-up."""
+    step): the steps so far, ``is_success``, the share of successful tuples in the minibatches
+    drawn since the previous episode ended (NaN before learning starts) and the buffer's last
+    minibatch make-up."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class EpisodeRecorder(BaseCallback):
         def __init__(self):
             super().__init__()
             self.rows: list[dict] = []
+            self.counted = (0, 0)  # the buffer's (successes, tuples) drawn at the last episode end
 
         def _on_step(self) -> bool:
             buffer = self.model.replay_buffer
             made = getattr(buffer, "last_composition", None)
             for done, info in zip(self.locals["dones"], self.locals["infos"]):
                 if done:
-                    row = {"timesteps": self.num_timesteps, "success": int(bool(info["is_success"]))}
+                    counted = (getattr(buffer, "drawn_successes", 0), getattr(buffer, "drawn", 0))
+                    drawn = counted[1] - self.counted[1]
+                    share = (counted[0] - self.counted[0]) / drawn if drawn else float("nan")
+                    self.counted = counted
+                    row = {"timesteps": self.num_timesteps, "success": int(bool(info["is_success"])),
+                           "batch_success": share}
                     if made is not None:
                         row |= {"lam": buffer.lam, "batch_real": made.real,
                                 "batch_relabelled": made.relabelled, "batch_rest": made.rest}
@@ -222,8 +250,9 @@ def episode_recorder():
 
 
 def train_run(config: SB3Config, variant: str, run: int) -> tuple[pd.DataFrame, int]:
-    """One run's rows (variant, run, seed, episode, timesteps, success, cumulative_successes and,
-    for OYMB, lambda and the last minibatch's real, relabelled and other tuples) and its steps."""
+    """One run's rows (variant, run, seed, episode, timesteps, success, cumulative_successes,
+    batch_success and, for OYMB, lambda and the last minibatch's real, relabelled and other
+    tuples) and its steps."""
     from stable_baselines3.common.env_util import make_vec_env
 
     buffer_class, buffer_kwargs = buffer(config, variant)
@@ -236,8 +265,8 @@ def train_run(config: SB3Config, variant: str, run: int) -> tuple[pd.DataFrame, 
         model.learn(total_timesteps=config.timesteps, callback=record)
     finally:
         env.close()
-    rows = pd.DataFrame(record.rows, columns=["timesteps", "success", "lam", "batch_real",
-                                              "batch_relabelled", "batch_rest"])
+    rows = pd.DataFrame(record.rows, columns=["timesteps", "success", "batch_success", "lam",
+                                              "batch_real", "batch_relabelled", "batch_rest"])
     rows.insert(0, "episode", np.arange(len(rows)))
     rows.insert(0, "seed", config.seed + run)
     rows.insert(0, "run", run)
