@@ -21,7 +21,7 @@ SMOKE_SB3_CELLS := study/S-sb3-bitflip-4
 SB3_SOURCES := oymb/integrations/sb3.py oymb/core/schedules.py oymb/core/checks.py \
 	oymb/experiments/sb3_runner.py
 
-.PHONY: setup test lint pytest smoke reproduce study bench clean-smoke
+.PHONY: setup test lint pytest smoke reproduce study confirm bench clean-smoke
 .DELETE_ON_ERROR:
 
 $(STAMP): pyproject.toml
@@ -123,6 +123,11 @@ build/smoke/notebooks/study.ipynb: notebooks/study.ipynb build/smoke/study/.done
 study: | $(STAMP)
 	$(PY) -m oymb study studies/beyond.toml --out data/study $(STUDY_ARGS)
 	$(MAKE) data/notebooks/study.ipynb
+
+# the confirmatory study (docs/design.md, "Confirmatory study"), registered before it ran: every
+# cell of studies/confirm.toml into data/confirm (resumable: a rerun skips finished jobs)
+confirm: | $(STAMP)
+	$(PY) -m oymb study studies/confirm.toml --out data/confirm $(STUDY_ARGS)
 
 # the study's notebook is a job like the others: it reruns only when a cell, the study file or
 # the analysis code changed (a fresh clone renders nothing)

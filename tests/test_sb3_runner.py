@@ -1,11 +1,8 @@
-"""The sb3 runner (oymb/experiments/sb3_runner.py): its rows, its fingerprint, and SAC on FetchReach-v4 when
-the robotics extra is installed."""
+"""The sb3 runner (oymb/experiments/sb3_runner.py): its rows, its fingerprint, and SAC on
+FetchReach-v4 (gymnasium-robotics, in the dev extra)."""
 
-import importlib.util
 from dataclasses import replace
 from pathlib import Path
-
-import pytest
 
 from oymb.experiments.jobs import RUNNERS, identity
 from oymb.experiments.provenance import code_fingerprint, module_sources
@@ -36,8 +33,6 @@ def test_the_sb3_study_holds_the_notebooks_comparison_and_its_future_twin():
                                      batch_size=32, buffer_size=100_000)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("gymnasium_robotics") is None,
-                    reason="the robotics extra is not installed (pip install -e '.[robotics]')")
 def test_sac_trains_on_fetch_reach_with_both_buffers():
     (cell,) = load_study(ROOT / "studies" / "fetch.toml")
     small = {**cell.config.algo_kwargs, "buffer_size": 5000, "learning_starts": 100, "batch_size": 64}

@@ -3,6 +3,8 @@ skipped when finished, retried when a node dies, and refused with one line when 
 bad."""
 
 import gzip
+import hashlib
+import json
 import os
 import subprocess
 import sys
@@ -15,7 +17,16 @@ import pandas as pd
 import pytest
 
 from oymb.experiments.result_files import csv_bytes
-from oymb.experiments.study import LOCAL_ONLY, Cell, StudyError, arm_name, load_study, plan, run_study
+from oymb.experiments.study import (
+    LOCAL_ONLY,
+    Cell,
+    StudyError,
+    arm_name,
+    load_hypotheses,
+    load_study,
+    plan,
+    run_study,
+)
 from oymb.training.config import TrainConfig
 from oymb.training.trainer import LockstepTrainer
 
@@ -226,8 +237,11 @@ def test_the_smoke_study_runs_lockstep_and_sb3_cells_on_embedded_ray_and_a_rerun
     assert again.returncode == 0 and written() == before
     cells = load_study(ROOT / "studies" / "smoke.toml")
     assert {cell.runner for cell in cells} == {"lockstep", "sb3"}
+    digest = hashlib.sha256((ROOT / "studies" / "smoke.toml").read_bytes()).hexdigest()
     for cell in cells:
         assert gunzipped(out / cell.name / f"{cell.name}.csv.gz") == csv_bytes(in_this_process(cell))
+        made = json.loads((out / cell.name / f"{cell.name}.json").read_text())
+        assert made["study_file"]["sha256"] == digest  # the study file each result came from
     (sb3,) = (cell for cell in cells if cell.runner == "sb3")
     rows = pd.read_csv(out / sb3.name / f"{sb3.name}.csv.gz")
     assert len(list(out.glob("jobs/DQN-*/*.csv.gz"))) == 2 * sb3.config.runs  # one job per run
@@ -294,3 +308,23 @@ def test_a_study_survives_a_node_dying_mid_job_with_the_rows_of_one_process(tmp_
 def test_run_study_refuses_a_bad_chunk_size(tmp_path):
     with pytest.raises(StudyError, match="--chunk-runs must be a positive integer, got 0"):
         run_study(ROOT / "studies" / "smoke.toml", tmp_path, chunk_runs=0)
+
+
+def test_the_confirmatory_study_is_registered_with_its_hypotheses():
+    path = ROOT / "studies" / "confirm.toml"
+    cells = {cell.name: cell for cell in load_study(path)}
+    assert {cell.config.seed for cell in cells.values()} == {10000}  # fresh seeds
+    found = {h.family: h for h in load_hypotheses(path)}
+    assert {f: len(h.cells) * len(h.compare) for f, h in found.items()} == {
+        "replication": 3, "rivals": 16, "multiple goals": 3, "difficulty": 10, "robotics": 1}
+    assert {c for h in found.values() for c in h.cells} == set(cells)  # every cell is tested
+
+
+def test_a_hypothesis_naming_an_unknown_cell_or_variant_is_refused(tmp_path):
+    base = '[cells.a]\ntask = "robo-easy"\n'
+    for bad, message in [('cells = ["b"]\ncompare = [["oymb", "her"]]', "unknown cell 'b'"),
+                         ('cells = ["a"]\ncompare = [["per", "her"]]', "both variants of cell 'a'")]:
+        study = tmp_path / "study.toml"
+        study.write_text(base + f'[hypotheses.h]\nfamily = "f"\ntext = "t"\n{bad}\n')
+        with pytest.raises(StudyError, match=message):
+            load_study(study)

@@ -81,10 +81,10 @@ def load_study(path: Path | str) -> list[Cell]:
         raise StudyError(f"cannot read study file {path}: {e.strerror}") from None
     except tomllib.TOMLDecodeError as e:
         raise StudyError(f"{path} is not valid TOML: {e}") from None
-    unknown = set(data) - {"cells", "defaults"}
+    unknown = set(data) - {"cells", "defaults", "hypotheses"}
     if unknown:
-        raise StudyError(f"{path}: unknown top-level key {sorted(unknown)[0]!r}; "
-                         "expected [cells.NAME] tables and an optional [defaults] table")
+        raise StudyError(f"{path}: unknown top-level key {sorted(unknown)[0]!r}; expected [cells.NAME] "
+                         "tables, an optional [defaults] table and optional [hypotheses.NAME] tables")
     defaults = data.get("defaults", {})
     if not isinstance(defaults, dict):
         raise StudyError(f"{path}: defaults must be a table of settings")
@@ -107,6 +107,46 @@ def load_study(path: Path | str) -> list[Cell]:
         except (ValueError, TypeError) as e:
             raise StudyError(f"{where}: {e}") from None
         found.append(Cell(name, config))
+    hypotheses(path, data, found)  # checked with the cells: a study file is refused whole
+    return found
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """A pre-registered hypothesis (docs/design.md, "Confirmatory study"): comparisons of a
+    variant against a baseline within cells, judged together with the rest of its family."""
+
+    name: str
+    family: str
+    """The Holm family its p-values are adjusted in."""
+    text: str
+    cells: tuple[str, ...]
+    compare: tuple[tuple[str, str], ...]
+    """(variant, baseline) pairs, each compared in every one of ``cells``."""
+
+
+def load_hypotheses(path: Path | str) -> list[Hypothesis]:
+    """The ``[hypotheses.NAME]`` tables of study file ``path``, in the file's order."""
+    path = Path(path)
+    return hypotheses(path, tomllib.loads(path.read_text()), load_study(path))
+
+
+def hypotheses(path: Path, data: dict, cells: list[Cell]) -> list[Hypothesis]:
+    variants = {cell.name: set(cell.config.variants) for cell in cells}
+    found = []
+    for name, spec in data.get("hypotheses", {}).items():
+        where = f"{path}: hypothesis {name!r}"
+        if not isinstance(spec, dict) or set(spec) != {"family", "text", "cells", "compare"}:
+            raise StudyError(f"{where} must be a table of family, text, cells and compare")
+        for cell in spec["cells"]:
+            if cell not in variants:
+                raise StudyError(f"{where}: unknown cell {cell!r}; expected one of {sorted(variants)}")
+            for pair in spec["compare"]:
+                if not (isinstance(pair, list) and len(pair) == 2 and set(pair) <= variants[cell]):
+                    raise StudyError(f"{where}: compare {pair!r} must be [variant, baseline], both "
+                                     f"variants of cell {cell!r} ({sorted(variants[cell])})")
+        found.append(Hypothesis(name, str(spec["family"]), str(spec["text"]), tuple(spec["cells"]),
+                                tuple(tuple(pair) for pair in spec["compare"])))
     return found
 
 
@@ -149,8 +189,14 @@ def cell_paths(out: Path, cell: Cell) -> tuple[Path, Path]:
     return out / cell.name / f"{cell.name}.csv.gz", out / cell.name / f"{cell.name}.json"
 
 
-def write_cell(out: Path, cell: Cell, jobs: dict[str, list[Job]]) -> None:
-    """The cell's tidy CSV and JSON from its arms' finished jobs (only the runs it asks for)."""
+def study_file(path: Path | str) -> dict:
+    """The study file as its results record it: path and SHA-256."""
+    return {"path": str(path), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
+
+
+def write_cell(out: Path, cell: Cell, jobs: dict[str, list[Job]], made_from: dict | None = None) -> None:
+    """The cell's tidy CSV and JSON from its arms' finished jobs (only the runs it asks for);
+    ``made_from``: the study file (``study_file``)."""
     frames, made = [], []
     for arm in cell.arms:
         for job in jobs[arm_name(arm)]:
@@ -167,7 +213,7 @@ def write_cell(out: Path, cell: Cell, jobs: dict[str, list[Job]]) -> None:
     csv.parent.mkdir(parents=True, exist_ok=True)
     write_result(csv, meta, frame.reset_index(drop=True), {
         **identity(cell.config), "provenance": provenance(), "jobs": made,
-        "agent_steps": runner.steps(frame),
+        "agent_steps": runner.steps(frame), **({"study_file": made_from} if made_from else {}),
     })
 
 
@@ -200,14 +246,16 @@ def run_study(path: Path | str, out: Path | str, address: str | None = None, chu
         jobs = plan(open_cells, chunk_runs)
         todo = sorted((job for arm in jobs.values() for job in arm
                        if not finished(*job_paths(out, job), job.config)), key=lambda j: -j.cost)
+        made_from = study_file(path)
         if todo:
-            run_jobs(out, todo, sum(map(len, jobs.values())), address, progress)
+            run_jobs(out, todo, sum(map(len, jobs.values())), address, progress, made_from)
         for cell in open_cells:
-            write_cell(out, cell, jobs)
+            write_cell(out, cell, jobs, made_from)
         return {cell.name: read_verified_csv(*cell_paths(out, cell)) for cell in cells}
 
 
-def run_jobs(out: Path, todo: list[Job], total: int, address: str | None, progress: bool | None) -> None:
+def run_jobs(out: Path, todo: list[Job], total: int, address: str | None, progress: bool | None,
+             made_from: dict | None = None) -> None:
     """Run ``todo`` (largest first) as Ray tasks, writing each job as it finishes, and add this
     session's time to ``<out>/study.json``."""
     import ray
@@ -230,7 +278,8 @@ def run_jobs(out: Path, todo: list[Job], total: int, address: str | None, progre
             bar.set_postfix(agent_steps_per_s=round(steps / (time.monotonic() - started)), refresh=False)
     log = out / "study.json"
     sessions = json.loads(log.read_text())["sessions"] if log.exists() else []
-    sessions.append({"provenance": provenance(), "jobs": len(todo), "agent_steps": steps,
+    sessions.append({"provenance": provenance(), **({"study_file": made_from} if made_from else {}),
+                     "jobs": len(todo), "agent_steps": steps,
                      "cpus": int(ray.cluster_resources().get("CPU", 0)),
                      "wall_time_s": round(time.monotonic() - started, 1)})
     write_json(log, {"sessions": sessions})
