@@ -15,8 +15,8 @@ PAPERMILL = $(PY) -m papermill --no-progress-bar --log-output -k python3
 # the smoke pipeline: every notebook, a few short episodes
 SMOKE_TASK_ARGS := -p runs 2 -p episodes 3
 SMOKE_FIGURE1_ARGS := -p episodes 6 -p draws 20 -y "schedule_starts: [0, 2, 4]"
-SMOKE_SB3_ARGS := -p study studies/smoke.toml -p out build/smoke/study
-SMOKE_SB3_CELLS := study/S-sb3-bitflip-4
+SMOKE_SB3_ARGS := -p study studies/smoke-sb3.toml -p out build/smoke/study-sb3
+SMOKE_SB3_CELLS := study-sb3/S-sb3-bitflip-4
 # the code a Stable-Baselines3 run uses (what an SB3 job's fingerprint hashes)
 SB3_SOURCES := oymb/integrations/sb3.py oymb/core/schedules.py oymb/core/checks.py \
 	oymb/experiments/sb3_runner.py
@@ -36,7 +36,7 @@ lint: setup
 	$(VENV)/bin/ruff check oymb tests notebooks benchmarks
 
 pytest: setup
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadfile
 
 test: lint pytest
 	$(MAKE) smoke
@@ -100,11 +100,9 @@ DATA_TASK_ARGS ?=
 DATA_SB3_ARGS := -p study studies/sb3.toml -p out data/study-sb3
 $(eval $(call pipeline,data,$(DATA_TASK_ARGS),$(DATA_TASK_ARGS),$(DATA_SB3_ARGS),$(SB3_CELLS)))
 $(eval $(call pipeline,build/smoke,$(SMOKE_TASK_ARGS),$(SMOKE_FIGURE1_ARGS),$(SMOKE_SB3_ARGS),$(SMOKE_SB3_CELLS)))
-# the smoke's sb3 notebook and its study share build/smoke/study: one at a time
-build/smoke/notebooks/sb3.ipynb: | build/smoke/study/.done
 
 reproduce: data/all
-smoke: build/smoke/all build/smoke/notebooks/study.ipynb
+smoke: build/smoke/all build/smoke/notebooks/study.ipynb build/smoke/fetch-cluster/.done
 
 # studies beyond the paper (README, "Running a study on a cluster"): every cell of a study
 # file, run on Ray (a second run reuses every finished cell and job), then its notebook
@@ -113,6 +111,14 @@ build/smoke/study/.done: studies/smoke.toml $(TRAINING_SOURCES) oymb/experiments
 		oymb/experiments/jobs.py oymb/experiments/sb3_runner.py oymb/integrations/sb3.py \
 		oymb/core/schedules.py | $(STAMP)
 	$(PY) -m oymb study $< --out build/smoke/study --chunk-runs 2
+	touch $@
+
+# the cluster file (FetchPush, 1M steps a seed) on a budget of a few hundred steps: its path works
+SMOKE_FETCH_SET := --set runs=1 --set timesteps=300 \
+	--set 'algo_kwargs={ buffer_size = 2000, batch_size = 64, learning_starts = 100, policy_kwargs = { net_arch = [32] } }'
+build/smoke/fetch-cluster/.done: studies/fetch-cluster.toml oymb/experiments/study.py \
+		oymb/experiments/jobs.py $(SB3_SOURCES) | $(STAMP)
+	$(PY) -m oymb study $< --out build/smoke/fetch-cluster $(SMOKE_FETCH_SET)
 	touch $@
 
 build/smoke/notebooks/study.ipynb: notebooks/study.ipynb build/smoke/study/.done oymb/analysis/study_report.py \

@@ -24,9 +24,11 @@ from oymb.experiments.study import (
     arm_name,
     load_hypotheses,
     load_study,
+    parse_overrides,
     plan,
     run_study,
 )
+from oymb.experiments.study import study_file as recorded_study_file
 from oymb.training.config import TrainConfig
 from oymb.training.trainer import LockstepTrainer
 
@@ -328,3 +330,12 @@ def test_a_hypothesis_naming_an_unknown_cell_or_variant_is_refused(tmp_path):
         study.write_text(base + f'[hypotheses.h]\nfamily = "f"\ntext = "t"\n{bad}\n')
         with pytest.raises(StudyError, match=message):
             load_study(study)
+
+
+def test_set_overrides_a_setting_in_every_cell_and_the_results_say_so(tmp_path):
+    cells = load_study(ROOT / "studies" / "fetch-cluster.toml", parse_overrides(["timesteps=300", "runs=1"]))
+    assert [(c.config.timesteps, c.config.runs) for c in cells] == [(300, 1)]
+    assert recorded_study_file(ROOT / "studies" / "smoke.toml", {"runs": 1})["overrides"] == {"runs": 1}
+    for bad in ("timesteps", "=3", "timesteps=[1,"):
+        with pytest.raises(StudyError, match="expected KEY=VALUE"):
+            parse_overrides([bad])

@@ -72,8 +72,25 @@ def arm_name(arm) -> str:
     return f"{label}-{arm.variants[0]}-{hashlib.sha256(settings.encode()).hexdigest()[:10]}"
 
 
-def load_study(path: Path | str) -> list[Cell]:
-    """The cells of study file ``path``; ``StudyError`` (one line) for anything wrong in it."""
+def parse_overrides(pairs: list[str] | None) -> dict:
+    """``KEY=VALUE`` settings (VALUE in TOML syntax) as a dict; ``StudyError`` for a bad one."""
+    found = {}
+    for pair in pairs or []:
+        key, equals, value = pair.partition("=")
+        try:
+            if not equals or not key.strip():
+                raise ValueError
+            found[key.strip()] = tomllib.loads(f"value = {value}")["value"]
+        except (ValueError, tomllib.TOMLDecodeError):
+            raise StudyError(f"--set {pair!r}: expected KEY=VALUE with a TOML value, e.g. "
+                             "timesteps=300 or 'algo_kwargs={ batch_size = 64 }'") from None
+    return found
+
+
+def load_study(path: Path | str, overrides: dict | None = None) -> list[Cell]:
+    """The cells of study file ``path``, each with ``overrides`` (settings replacing the file's
+    in every cell, e.g. a small budget to try a big file); ``StudyError`` (one line) for anything
+    wrong in it."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())
@@ -98,7 +115,7 @@ def load_study(path: Path | str) -> list[Cell]:
             raise StudyError(f"{where}: a cell name may hold letters, digits, '.', '_' and '-' only")
         if not isinstance(spec, dict):
             raise StudyError(f"{where} must be a table of settings")
-        spec = {**defaults, **spec}
+        spec = {**defaults, **spec, **(overrides or {})}
         runner = spec.pop("runner", "lockstep")
         if runner not in RUNNERS:
             raise StudyError(f"{where}: unknown runner {runner!r}; expected one of {sorted(RUNNERS)}")
@@ -189,9 +206,10 @@ def cell_paths(out: Path, cell: Cell) -> tuple[Path, Path]:
     return out / cell.name / f"{cell.name}.csv.gz", out / cell.name / f"{cell.name}.json"
 
 
-def study_file(path: Path | str) -> dict:
-    """The study file as its results record it: path and SHA-256."""
-    return {"path": str(path), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
+def study_file(path: Path | str, overrides: dict | None = None) -> dict:
+    """The study file as its results record it: path, SHA-256 and any overrides."""
+    made = {"path": str(path), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
+    return {**made, "overrides": overrides} if overrides else made
 
 
 def write_cell(out: Path, cell: Cell, jobs: dict[str, list[Job]], made_from: dict | None = None) -> None:
@@ -231,11 +249,12 @@ def connect(address: str | None) -> None:
 
 
 def run_study(path: Path | str, out: Path | str, address: str | None = None, chunk_runs: int = 10,
-              progress: bool | None = None) -> dict[str, pd.DataFrame]:
-    """Run every unfinished job of the study in ``path`` into ``out``; the cells' results."""
+              progress: bool | None = None, overrides: dict | None = None) -> dict[str, pd.DataFrame]:
+    """Run every unfinished job of the study in ``path`` (its cells with ``overrides``) into
+    ``out``; the cells' results."""
     if not isinstance(chunk_runs, int) or chunk_runs <= 0:
         raise StudyError(f"--chunk-runs must be a positive integer, got {chunk_runs!r}")
-    cells = load_study(path)
+    cells = load_study(path, overrides)
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -246,7 +265,7 @@ def run_study(path: Path | str, out: Path | str, address: str | None = None, chu
         jobs = plan(open_cells, chunk_runs)
         todo = sorted((job for arm in jobs.values() for job in arm
                        if not finished(*job_paths(out, job), job.config)), key=lambda j: -j.cost)
-        made_from = study_file(path)
+        made_from = study_file(path, overrides)
         if todo:
             run_jobs(out, todo, sum(map(len, jobs.values())), address, progress, made_from)
         for cell in open_cells:
