@@ -21,7 +21,7 @@ SMOKE_SB3_CELLS := study-sb3/S-sb3-bitflip-4
 SB3_SOURCES := oymb/integrations/sb3.py oymb/core/schedules.py oymb/core/checks.py \
 	oymb/experiments/sb3_runner.py
 
-.PHONY: setup test lint pytest smoke reproduce study confirm bench clean-smoke
+.PHONY: setup test lint pytest smoke reproduce study confirm fidelity bench clean-smoke
 .DELETE_ON_ERROR:
 
 $(STAMP): pyproject.toml
@@ -134,6 +134,27 @@ study: | $(STAMP)
 # cell of studies/confirm.toml into data/confirm (resumable: a rerun skips finished jobs)
 confirm: | $(STAMP)
 	$(PY) -m oymb study studies/confirm.toml --out data/confirm $(STUDY_ARGS)
+	$(MAKE) data/notebooks/confirm.ipynb
+
+# its notebook: the registered comparisons judged, and what is read beside them
+CONFIRM_WRITES := $(foreach f,forest difficulty rivals goals,figures/confirm_$(f).png) \
+	$(foreach t,verdicts difficulty batches goals fetch_steps,tables/confirm_$(t).csv tables/confirm_$(t).md)
+$(eval $(call job,data,confirm,notebooks/confirm.ipynb,studies/confirm.toml oymb/analysis/confirm_report.py \
+	oymb/analysis/study_report.py oymb/experiments/study.py oymb/envs/tasks.py oymb/envs/goal_envs.py \
+	oymb/envs/robo.py $(ANALYSIS_SOURCES) $(sort $(wildcard data/confirm/*/*.csv.gz data/confirm/*/*.json)),\
+	$(CONFIRM_WRITES),-p root data -p study studies/confirm.toml -p out data/confirm))
+
+# exploratory: the paper's rule for relabelled successes at study scale (studies/fidelity.toml)
+fidelity: | $(STAMP)
+	$(PY) -m oymb study studies/fidelity.toml --out data/fidelity $(STUDY_ARGS)
+	$(MAKE) data/notebooks/fidelity.ipynb
+
+FIDELITY_WRITES := $(foreach f,forest lunarlander_definitions,figures/fidelity_$(f).png) \
+	$(foreach t,verdicts epsilon_horizon lambda future time,tables/fidelity_$(t).csv tables/fidelity_$(t).md)
+$(eval $(call job,data,fidelity,notebooks/study.ipynb,studies/fidelity.toml oymb/analysis/study_report.py \
+	oymb/experiments/study.py $(ANALYSIS_SOURCES) \
+	$(sort $(wildcard data/fidelity/*/*.csv.gz data/fidelity/*/*.json)),$(FIDELITY_WRITES),\
+	-p root data -p study studies/fidelity.toml -p out data/fidelity -p prefix fidelity))
 
 # the study's notebook is a job like the others: it reruns only when a cell, the study file or
 # the analysis code changed (a fresh clone renders nothing)

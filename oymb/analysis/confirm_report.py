@@ -1,0 +1,127 @@
+"""The confirmatory study's tables (REPORT.md, "Confirmatory study"), computed from its cells and
+the hypotheses its file registered (``studies/confirm.toml``; docs/design.md, "Confirmatory
+study").
+
+Every comparison of a hypothesis is judged as a "helps" claim by the one decision rule
+(``oymb.analysis.stats.decide``), its p-values Holm-adjusted within the hypothesis's family. The
+metric is each run's final cumulative real-goal successes: for a Stable-Baselines3 cell, the
+successes within its step budget. The other tables (random play, per-goal successes, steps to a
+success rate) are read alongside and test nothing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from oymb.analysis.paper import HELPS
+from oymb.analysis.report import comparison_row, judged
+from oymb.envs.tasks import make_goal_env
+from oymb.experiments.study import Cell, Hypothesis
+
+
+def finals(frame: pd.DataFrame) -> pd.DataFrame:
+    """Each run's cumulative successes at its last episode: one row per run, a column per variant."""
+    last = frame.sort_values("episode", kind="stable").groupby(["variant", "run"]).tail(1)
+    return last.pivot(index="run", columns="variant", values="cumulative_successes")
+
+
+def hypothesis_table(cells: dict[str, pd.DataFrame], hypotheses: list[Hypothesis]) -> pd.DataFrame:
+    """One row per hypothesis, cell and comparison: the ratio with its paired BCa interval, raw
+    and Holm-adjusted p (within the family), the probability of improvement and the verdict."""
+    rows = []
+    for h in hypotheses:
+        for name in h.cells:
+            by = finals(cells[name])
+            for variant, baseline in h.compare:
+                both = by[[variant, baseline]].dropna()
+                rows.append({"hypothesis": h.name, "cell": name, **comparison_row(
+                    both[variant].to_numpy(), both[baseline].to_numpy(), HELPS, variant, baseline,
+                    h.family)})
+    return judged(rows).drop(columns=["claim", "claim_verdict"])
+
+
+def make_env(cell: Cell):
+    """The cell's environment, as its runs make it."""
+    if cell.runner == "lockstep":
+        return make_goal_env(cell.config.task)
+    from oymb.experiments.sb3_runner import make_env as sb3_env
+
+    return sb3_env(cell.config)
+
+
+def environment(cell: Cell) -> str:
+    """What a cell's environment is (cells with the same one share their random play)."""
+    config = cell.config
+    return config.task if cell.runner == "lockstep" else f"{config.env} {sorted(config.env_kwargs.items())}"
+
+
+def random_play(cell: Cell, episodes: int = 200, seed: int = 0) -> float:
+    """The share of ``episodes`` of uniformly random actions that end in a real-goal success
+    (``info["is_success"]`` at the episode's last step), from ``seed``: how rare successes are."""
+    env = make_env(cell)
+    env.action_space.seed(seed)
+    successes = 0
+    for episode in range(episodes):
+        env.reset(seed=seed + episode)
+        while True:
+            _, _, terminated, truncated, info = env.step(env.action_space.sample())
+            if terminated or truncated:
+                break
+        successes += bool(info.get("is_success", False))
+    env.close()
+    return successes / episodes
+
+
+def difficulty_table(study: list[Cell], table: pd.DataFrame, episodes: int = 200) -> pd.DataFrame:
+    """Each OYMB-against-HER comparison of ``table`` beside its cell's random-play success rate
+    and, for SB3 cells, the share of successful tuples in each buffer's batches (lockstep
+    cells: the share of non-zero rewards, ``nonzero_fraction``)."""
+    by_name = {cell.name: cell for cell in study}
+    played: dict[str, float] = {}
+    rows = []
+    for r in table[(table.variant == "oymb") & (table.baseline == "her")].to_dict("records"):
+        cell = by_name[r["cell"]]
+        key = environment(cell)
+        if key not in played:
+            played[key] = random_play(cell, episodes)
+        config = cell.config
+        rows.append({"cell": r["cell"], "runner": cell.runner,
+                     "n_bits": config.env_kwargs.get("n_bits", np.nan) if cell.runner == "sb3" else np.nan,
+                     "her_strategy": config.her_strategy, "random_play_success": played[key],
+                     **{k: r[k] for k in ("ratio", "ratio_ci_low", "ratio_ci_high", "p_holm", "verdict")}})
+    return pd.DataFrame(rows)
+
+
+def batch_success(cells: dict[str, pd.DataFrame], study: list[Cell]) -> pd.DataFrame:
+    """Per cell and variant, the mean share of successful tuples in its minibatches."""
+    rows = []
+    for cell in study:
+        column = "batch_success" if cell.runner == "sb3" else "nonzero_fraction"
+        for variant, share in cells[cell.name].groupby("variant")[column].mean().items():
+            rows.append({"cell": cell.name, "variant": variant, "batch_success": share})
+    return pd.DataFrame(rows)
+
+
+def goal_table(frame: pd.DataFrame) -> pd.DataFrame:
+    """A multi-goal cell's episodes and successes per variant and goal: mean per run, and the
+    share of that goal's episodes that succeeded."""
+    runs = frame.groupby("variant").run.nunique()
+    grouped = frame.groupby(["variant", "goal"], sort=False).success.agg(["size", "sum"]).reset_index()
+    grouped["episodes_per_run"] = grouped["size"] / grouped.variant.map(runs)
+    grouped["successes_per_run"] = grouped["sum"] / grouped.variant.map(runs)
+    grouped["success_rate"] = grouped["sum"] / grouped["size"]
+    return grouped.drop(columns=["size", "sum"])
+
+
+def steps_to_rate(frame: pd.DataFrame, rate: float = 0.9, window: int = 20) -> pd.DataFrame:
+    """Per variant and run, the environment steps at which the success rate over its last
+    ``window`` episodes first reached ``rate`` (NaN if it never did within the budget)."""
+    rows = []
+    for (variant, run), part in frame.sort_values("episode").groupby(["variant", "run"]):
+        rolling = part.success.rolling(window).mean().to_numpy()
+        reached = np.flatnonzero(rolling >= rate)
+        steps = float(part.timesteps.to_numpy()[reached[0]]) if len(reached) else np.nan
+        rows.append({"variant": variant, "run": run, "steps": steps})
+    return pd.DataFrame(rows)
+
