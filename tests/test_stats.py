@@ -68,3 +68,11 @@ def test_the_family_shares_the_adjustment():
     assert decisions[0].p_holm == pytest.approx(0.1) and decisions[0].p_holm >= ALPHA
     assert [d.verdict for d in decisions] == ["inconclusive"] * 5
     assert decide([]) == []
+
+
+def test_power_and_runs_agree_and_fix_the_replications_counts():
+    from oymb.analysis.power import power, runs_for
+
+    assert runs_for(0.49, 0.05 / 3) == 44 and power(0.49, 44, 0.05 / 3) >= 0.8 > power(0.49, 43, 0.05 / 3)
+    assert power(0.49, 20, 0.05 / 3) == pytest.approx(0.42, abs=0.01)  # why Robo hard got 44 runs
+    assert power(0.0, 1000, 0.05) == pytest.approx(0.025)  # no effect: one tail's alpha
