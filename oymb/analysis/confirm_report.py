@@ -1,4 +1,4 @@
-"""The confirmatory study's tables (REPORT.md, "Confirmatory study"), computed from its cells and
+"""The confirmatory study's tables, computed from its cells and
 the hypotheses its file registered (``studies/confirm.toml``; docs/design.md, "Confirmatory
 study").
 
