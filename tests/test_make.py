@@ -97,7 +97,10 @@ def test_a_removed_task_retrains_alone_and_the_report_follows(built):
 def test_removed_results_retrain_every_job_that_writes_them(built):
     shutil.rmtree(results(built))
     _, ran = built.make()
-    assert ran == ALL_JOBS - {"robo"}  # robo writes no results and reads none
+    assert ran == ALL_JOBS - {"robo", "sb3"}  # robo writes no results and reads none; sb3 writes a study
+    shutil.rmtree(built.dir / ROOT / "study-sb3" / "S-sb3-bitflip-4")
+    _, ran = built.make()
+    assert ran == {"sb3"}  # its study's cell, rebuilt by the notebook that trains and renders it
 
 
 def test_a_damaged_csv_is_named_in_one_line_and_only_its_task_rebuilds(built):
@@ -162,4 +165,4 @@ def test_touching_plots_reruns_only_the_notebooks_that_draw(built):
     plots = built.dir / "oymb" / "analysis" / "plots.py"
     plots.write_text(plots.read_text().replace('ylabel="cumulative real-goal successes"', 'ylabel="so far"'))
     said, ran = built.make()
-    assert ran == {"figure1", "robo", "report"}, said
+    assert ran == {"figure1", "robo", "report", "sb3"}, said  # sb3's figure takes its colours
