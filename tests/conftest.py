@@ -21,6 +21,26 @@ def make_memory(env, n_agents=1, capacity=None, strategy="final", her_k=4, her_s
     return HerReplayMemory(env, n_agents, capacity or copies * length, length, strategy, her_k, her_success)
 
 
+def resumed_after_a_kill(config, folder, saves: tuple[int, ...], lost_steps: int):
+    """A trainer resumed from a checkpoint chain: ``config`` trained, checkpointed each time its
+    finished episodes reach one of ``saves``, then ``lost_steps`` steps a kill would lose; the
+    new trainer restored from the chain (asserting it found one), ready to ``run``."""
+    from oymb.experiments.checkpoint import Checkpoints
+    from oymb.training.trainer import LockstepTrainer
+
+    trainer = LockstepTrainer(config)
+    checkpoints = Checkpoints(folder, config.task, {"test": 1})
+    for stop in saves:
+        while len(trainer.rows) < stop:
+            trainer.step()
+        checkpoints.save(trainer, 0.0)
+    for _ in range(lost_steps):
+        trainer.step()
+    resumed = LockstepTrainer(config)
+    assert Checkpoints(folder, config.task, {"test": 1}).restore(resumed, replace_stale=False)
+    return resumed
+
+
 def rows(n: int, reward: np.ndarray, obs_dim=2, goal_dim=2):
     """n placeholder tuples with the given rewards (their slot number in obs[..., 1])."""
     obs = np.zeros((n, obs_dim), np.float32)

@@ -4,14 +4,13 @@ goals): docs/design.md, "Multiple goals"."""
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import make_memory, rows
+from conftest import make_memory, resumed_after_a_kill, rows
 
 from oymb import make_goal_env
 from oymb.core.buffer import REAL
 from oymb.core.sampler import draw
 from oymb.envs.goal_envs import goal_ids
 from oymb.envs.robo import FORWARD, GOALS
-from oymb.experiments.checkpoint import Checkpoints
 from oymb.experiments.result_files import csv_bytes
 from oymb.training.config import TrainConfig
 from oymb.training.episodes import COLUMNS
@@ -149,14 +148,5 @@ def test_a_robo_multi_job_resumed_from_its_checkpoint_chain_gives_the_same_rows(
     config = TrainConfig("robo-multi", runs=2, episodes=8, capacity=1800,
                          variants=("her", "oymb-goals"))
     whole = csv_bytes(LockstepTrainer(config).run())
-    trainer = LockstepTrainer(config)
-    checkpoints = Checkpoints(tmp_path, "robo-multi", {"test": 1})
-    for stop in (3, 9, 14):
-        while len(trainer.rows) < stop:
-            trainer.step()
-        checkpoints.save(trainer, 0.0)
-    for _ in range(150):
-        trainer.step()  # what a kill would lose
-    resumed = LockstepTrainer(config)
-    assert Checkpoints(tmp_path, "robo-multi", {"test": 1}).restore(resumed, replace_stale=False)
+    resumed = resumed_after_a_kill(config, tmp_path, saves=(3, 9, 14), lost_steps=150)
     assert csv_bytes(resumed.run()) == whole

@@ -3,12 +3,11 @@ their weights, priorities entering and leaving with their slots, and resume."""
 
 import numpy as np
 import pytest
-from conftest import make_memory, rows
+from conftest import make_memory, resumed_after_a_kill, rows
 from scipy import stats
 
 from oymb.core.buffer import HER, REAL
 from oymb.core.per import OYMBPrioritisedSampler, PrioritisedSampler, SumTrees
-from oymb.experiments.checkpoint import Checkpoints
 from oymb.experiments.result_files import csv_bytes
 from oymb.training.config import TrainConfig
 from oymb.training.trainer import LockstepTrainer
@@ -122,15 +121,7 @@ def test_a_per_job_resumed_from_its_checkpoint_chain_gives_the_same_rows(tmp_pat
     config = TrainConfig("robo-medium", runs=2, episodes=6, capacity=900,
                          variants=("her", "per", "oymb-per"))
     whole = csv_bytes(LockstepTrainer(config).run())
-    trainer = LockstepTrainer(config)
-    checkpoints = Checkpoints(tmp_path, "robo-medium", {"test": 1})
-    for stop in (150, 700, 1100):  # three files: a full one, then rows since (until the ring wraps)
-        while len(trainer.rows) < stop // 100:
-            trainer.step()
-        checkpoints.save(trainer, 0.0)
-    for _ in range(200):
-        trainer.step()  # what a kill would lose
-    resumed = LockstepTrainer(config)
-    assert Checkpoints(tmp_path, "robo-medium", {"test": 1}).restore(resumed, replace_stale=False)
+    # three files: a full one, then rows since (until the ring wraps)
+    resumed = resumed_after_a_kill(config, tmp_path, saves=(1, 7, 11), lost_steps=200)
     assert csv_bytes(resumed.run()) == whole
     assert set(resumed.results().columns) >= {"weight", "beta"}
