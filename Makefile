@@ -38,8 +38,10 @@ lint: setup
 pytest: setup
 	$(PY) -m pytest -q -n 2 --dist loadfile
 
-test: lint pytest
-	$(MAKE) smoke
+# the tests and the smoke pipeline side by side: both wait on subprocesses and Ray for much of
+# their time, so together on 2 cores they take little longer than the tests alone
+test: lint
+	$(MAKE) -j2 --output-sync=target pytest smoke
 
 bench: setup
 	$(PY) benchmarks/bench_lunarlander.py

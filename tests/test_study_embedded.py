@@ -1,0 +1,50 @@
+"""A study of lockstep and Stable-Baselines3 cells on the embedded Ray: both cells written, a
+second run does nothing, and the rows are those of the same runs made in one process (and, for
+SB3, made with SB3 directly)."""
+
+import hashlib
+import json
+import subprocess
+import sys
+
+import pandas as pd
+from study_helpers import ROOT, gunzipped, in_this_process, sb3_by_hand
+
+from oymb.experiments.result_files import csv_bytes
+from oymb.experiments.study import load_study
+
+
+def test_the_smoke_study_runs_lockstep_and_sb3_cells_on_embedded_ray_and_a_rerun_does_nothing(tmp_path):
+    out = tmp_path / "s"
+    command = [sys.executable, "-m", "oymb", "study", str(ROOT / "studies" / "smoke.toml"),
+               "--out", str(out), "--chunk-runs", "3"]
+    first = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0, first.stderr
+    jobs = sorted(out.glob("jobs/*/*.csv.gz"))
+    assert jobs
+    def written():  # every file but the lock, which each run takes
+        return {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.name != ".study.lock"}
+
+    before = written()
+    again = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0 and written() == before
+    cells = load_study(ROOT / "studies" / "smoke.toml")
+    assert {cell.runner for cell in cells} == {"lockstep", "sb3"}
+    digest = hashlib.sha256((ROOT / "studies" / "smoke.toml").read_bytes()).hexdigest()
+    for cell in cells:
+        assert gunzipped(out / cell.name / f"{cell.name}.csv.gz") == csv_bytes(in_this_process(cell))
+        made = json.loads((out / cell.name / f"{cell.name}.json").read_text())
+        assert made["study_file"]["sha256"] == digest  # the study file each result came from
+    (sb3,) = (cell for cell in cells if cell.runner == "sb3")
+    rows = pd.read_csv(out / sb3.name / f"{sb3.name}.csv.gz")
+    assert len(list(out.glob("jobs/DQN-*/*.csv.gz"))) == 2 * sb3.config.runs  # one job per run
+    same = ["variant", "seed", "timesteps", "success"]
+    assert rows[same].equals(sb3_by_hand(sb3)[same])
+    assert (rows.cumulative_successes == rows.groupby(["variant", "run"]).success.cumsum()).all()
+    oymb = rows[rows.variant == "oymb"]
+    batch = oymb.batch_real + oymb.batch_relabelled + oymb.batch_rest
+    assert batch.isin([0, 16]).all() and batch.iloc[-1] == 16  # 0: no minibatch sampled yet
+    assert rows[rows.variant == "her"].batch_real.isna().all()
+    # each buffer's share of successful tuples, once minibatches are drawn
+    assert rows.batch_success.dropna().between(0, 1).all()
+    assert (rows.groupby("variant").batch_success.count() > 0).all()
