@@ -1,23 +1,32 @@
-"""The committed study in data/study: every cell of studies/beyond.toml at its runs and
-episodes from one clean commit, and the tables the report shows recomputed from it."""
+"""The committed exploratory studies: data/study (studies/beyond.toml) and data/fidelity
+(studies/fidelity.toml), every cell at its runs and episodes from one clean commit, and the
+tables the report shows recomputed from them."""
 
 import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from oymb.analysis.study_report import load_cells, study_tables
 from oymb.experiments.study import cell_paths, finished, load_study
 
 ROOT = Path(__file__).resolve().parents[1]
-STUDY, DATA = ROOT / "studies" / "beyond.toml", ROOT / "data"
+DATA = ROOT / "data"
+STUDIES = {  # prefix of its tables and figures: study file, results folder, what REPORT shows
+    "study": ("beyond.toml", "study", ("verdicts", "epsilon_horizon", "lambda", "future", "time"),
+              ("forest", "lambda", "epsilon_horizon", "future", "lunarlander_definitions")),
+    "fidelity": ("fidelity.toml", "fidelity", ("verdicts",), ("forest", "lunarlander_definitions")),
+}
 
 
-def test_every_cell_is_committed_at_its_runs_and_episodes_from_one_clean_commit():
+@pytest.mark.parametrize("prefix", STUDIES)
+def test_every_cell_is_committed_at_its_runs_and_episodes_from_one_clean_commit(prefix):
+    study, folder, _, _ = STUDIES[prefix]
     commits = set()
-    for cell in load_study(STUDY):
-        csv, meta = cell_paths(DATA / "study", cell)
+    for cell in load_study(ROOT / "studies" / study):
+        csv, meta = cell_paths(DATA / folder, cell)
         assert finished(csv, meta, cell.config)  # its config and today's training code
         frame = pd.read_csv(csv)
         counts = frame.groupby(["variant", "run"]).episode.nunique()
@@ -30,9 +39,15 @@ def test_every_cell_is_committed_at_its_runs_and_episodes_from_one_clean_commit(
     assert len(commits) == 1
 
 
-def test_study_tables_agree_with_the_committed_cells():
-    for stem, recomputed in study_tables(load_cells(STUDY, DATA / "study")).items():
-        committed = pd.read_csv(DATA / "tables" / f"{stem}.csv")
+@pytest.mark.parametrize("prefix", STUDIES)
+def test_study_tables_agree_with_the_committed_cells(prefix):
+    study, folder, _, _ = STUDIES[prefix]
+    for stem, recomputed in study_tables(load_cells(ROOT / "studies" / study, DATA / folder)).items():
+        path = DATA / "tables" / f"{stem.replace('study', prefix, 1)}.csv"
+        if recomputed.empty:  # a study without that group of cells (fidelity has only A cells)
+            assert not path.read_text().strip(), stem
+            continue
+        committed = pd.read_csv(path)
         assert list(committed.columns) == list(recomputed.columns), stem
         for column in committed.columns:
             if pd.api.types.is_numeric_dtype(committed[column]):
@@ -41,16 +56,20 @@ def test_study_tables_agree_with_the_committed_cells():
                 assert list(committed[column]) == list(recomputed[column]), (stem, column)
 
 
-def test_report_shows_the_study_tables_verbatim_and_its_figures():
+@pytest.mark.parametrize("prefix", STUDIES)
+def test_report_shows_the_study_tables_verbatim_and_its_figures(prefix):
     report = (ROOT / "REPORT.md").read_text()
-    for stem in ("study_verdicts", "study_epsilon_horizon", "study_lambda", "study_future", "study_time"):
-        assert (DATA / "tables" / f"{stem}.md").read_text().strip() in report, stem
-    for figure in ("study_forest", "study_lambda", "study_epsilon_horizon", "study_future",
-                   "study_lunarlander_definitions"):
-        assert f"(data/figures/{figure}.png)" in report and (DATA / "figures" / f"{figure}.png").exists()
+    _, _, tables, figures = STUDIES[prefix]
+    for stem in tables:
+        assert (DATA / "tables" / f"{prefix}_{stem}.md").read_text().strip() in report, stem
+    for figure in figures:
+        name = f"{prefix}_{figure}"
+        assert f"(data/figures/{name}.png)" in report and (DATA / "figures" / f"{name}.png").exists()
 
 
-def test_the_committed_study_stays_small():
-    jobs = DATA / "study" / "jobs"  # the study's cache of finished jobs, never committed
-    size = sum(p.stat().st_size for p in DATA.rglob("*") if p.is_file() and jobs not in p.parents)
+def test_the_committed_data_stays_small():
+    def committed(path: Path) -> bool:  # every study's data/<folder>/jobs/ cache is git-ignored
+        return path.is_file() and path.relative_to(DATA).parts[1:2] != ("jobs",)
+
+    size = sum(p.stat().st_size for p in DATA.rglob("*") if committed(p))
     assert size < 30 * 2**20
