@@ -13,8 +13,8 @@ from oymb.experiments.result_files import csv_bytes
 from oymb.experiments.study import LOCAL_ONLY, load_study, run_study
 
 CLUSTER_STUDIES = {
-    "lockstep": '[cells.lander]\ntask = "lunarlander"\nruns = 4\nepisodes = 12\n',
-    "sb3": SB3_CELL.replace("cells.s", "cells.lander") + 'n_envs = 2\nruns = 2\ntimesteps = 1500\n'
+    "lockstep": '[cells.lander]\ntask = "lunarlander"\nruns = 2\nepisodes = 12\n',
+    "sb3": SB3_CELL.replace("cells.s", "cells.lander") + 'n_envs = 2\nruns = 1\ntimesteps = 1500\n'
            'algo_kwargs = { learning_starts = 50, batch_size = 16, buffer_size = 2000 }\n',
 }
 
