@@ -4,6 +4,7 @@ tables the report shows recomputed from them."""
 
 import json
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -14,19 +15,28 @@ from oymb.experiments.study import cell_paths, finished, load_study
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "data"
-STUDIES = {  # prefix of its tables and figures: study file, results folder, what REPORT shows
-    "study": ("beyond.toml", "study", ("verdicts", "epsilon_horizon", "lambda", "future", "time"),
-              ("forest", "lambda", "epsilon_horizon", "future", "lunarlander_definitions")),
-    "fidelity": ("fidelity.toml", "fidelity", ("verdicts",), ("forest", "lunarlander_definitions")),
+
+
+class Committed(NamedTuple):
+    file: str  # under studies/
+    folder: str  # under data/
+    tables: tuple[str, ...]  # what REPORT shows, after the study's prefix
+    figures: tuple[str, ...]
+
+
+STUDIES = {  # by the prefix of its tables and figures
+    "study": Committed("beyond.toml", "study", ("verdicts", "epsilon_horizon", "lambda", "future", "time"),
+                       ("forest", "lambda", "epsilon_horizon", "future", "lunarlander_definitions")),
+    "fidelity": Committed("fidelity.toml", "fidelity", ("verdicts",), ("forest", "lunarlander_definitions")),
 }
 
 
 @pytest.mark.parametrize("prefix", STUDIES)
 def test_every_cell_is_committed_at_its_runs_and_episodes_from_one_clean_commit(prefix):
-    study, folder, _, _ = STUDIES[prefix]
+    study = STUDIES[prefix]
     commits = set()
-    for cell in load_study(ROOT / "studies" / study):
-        csv, meta = cell_paths(DATA / folder, cell)
+    for cell in load_study(ROOT / "studies" / study.file):
+        csv, meta = cell_paths(DATA / study.folder, cell)
         assert finished(csv, meta, cell.config)  # its config and today's training code
         frame = pd.read_csv(csv)
         counts = frame.groupby(["variant", "run"]).episode.nunique()
@@ -41,8 +51,9 @@ def test_every_cell_is_committed_at_its_runs_and_episodes_from_one_clean_commit(
 
 @pytest.mark.parametrize("prefix", STUDIES)
 def test_study_tables_agree_with_the_committed_cells(prefix):
-    study, folder, _, _ = STUDIES[prefix]
-    for stem, recomputed in study_tables(load_cells(ROOT / "studies" / study, DATA / folder)).items():
+    study = STUDIES[prefix]
+    cells = load_cells(ROOT / "studies" / study.file, DATA / study.folder)
+    for stem, recomputed in study_tables(cells).items():
         path = DATA / "tables" / f"{stem.replace('study', prefix, 1)}.csv"
         if recomputed.empty:  # a study without that group of cells (fidelity has only A cells)
             assert not path.read_text().strip(), stem
@@ -59,10 +70,9 @@ def test_study_tables_agree_with_the_committed_cells(prefix):
 @pytest.mark.parametrize("prefix", STUDIES)
 def test_report_shows_the_study_tables_verbatim_and_its_figures(prefix):
     report = (ROOT / "REPORT.md").read_text()
-    _, _, tables, figures = STUDIES[prefix]
-    for stem in tables:
+    for stem in STUDIES[prefix].tables:
         assert (DATA / "tables" / f"{prefix}_{stem}.md").read_text().strip() in report, stem
-    for figure in figures:
+    for figure in STUDIES[prefix].figures:
         name = f"{prefix}_{figure}"
         assert f"(data/figures/{name}.png)" in report and (DATA / "figures" / f"{name}.png").exists()
 
