@@ -59,12 +59,6 @@ def test_reference_agent_and_lockstep_trainer_agree(task, episodes, variant, str
     np.testing.assert_allclose(reference.frame.loss, frame.loss, rtol=1e-4)
 
 
-AGREED_STEPS = 90
-"""Under prioritised replay the two agree exactly this long (measured: 96 to 169 updates):
-autograd and the hand-written gradient round TD errors differently in the last bits, the
-priorities follow them, and in time a draw lands on the other side of a slot's boundary."""
-
-
 @pytest.mark.parametrize("task,episodes,variant,strategy", [
     ("robo-medium", 1, "per", "final"),
     ("mountaincar", 1, "oymb-per", "final"),
@@ -72,33 +66,58 @@ priorities follow them, and in time a draw lands on the other side of a slot's b
 ])
 def test_reference_agent_and_lockstep_trainer_agree_under_prioritised_replay(
         task, episodes, variant, strategy, monkeypatch):
+    """The two compute the same TD errors, hence the same priorities to rounding. Rounding alone
+    (autograd against the hand-written gradient, different on another CPU's kernels) would in
+    time move a draw across a slot's boundary, so the reference takes the trainer's priorities
+    after each update, bit for bit: then every draw, weight, action and loss of the whole run
+    must agree."""
     config = TrainConfig(task, runs=1, episodes=episodes, variants=(variant,), her_strategy=strategy,
                          lam=0.25, delta=1.0, lam_limit=0.25)
-    theirs = []
-    draw = Priorities.draw
-
-    def recording_draw(self, u, size, beta, part):
-        slots, weights = draw(self, u, size, beta, part)
-        theirs.append((np.where(part, slots, -1), weights))
-        return slots, weights
-
-    monkeypatch.setattr(Priorities, "draw", recording_draw)
-    reference = train_reference(config, run=0, variant=variant)
     trainer = LockstepTrainer(config)
-    ours, sampler = [], trainer.samplers.groups[0]
-    sample = sampler.sample
+    sampler = trainer.samplers.groups[0]
+    drawn_by_trainer, written = [], []
+    sample, learned = sampler.sample, sampler.learned
 
     def recording_sample(memory, uniforms, agents):
         drawn = sample(memory, uniforms, agents)
-        part = np.arange(drawn.indices.shape[1]) >= drawn.n_real[0] + drawn.n_her[0]
-        ours.append((np.where(part, drawn.indices[0], -1), drawn.weights[0]))
+        drawn_by_trainer.append((drawn.indices[0].copy(), drawn.weights[0].copy()))
         return drawn
 
-    sampler.sample = recording_sample
+    def recording_learned(agents, indices, td_errors):
+        learned(agents, indices, td_errors)
+        slots = indices[0].copy()
+        written.append((slots, sampler.trees.get(np.zeros_like(slots), slots), float(sampler.max_priority[0]),
+                        td_errors[0].copy()))
+
+    sampler.sample, sampler.learned = recording_sample, recording_learned
     _, _, actions, losses = lockstep_trace(trainer)
-    for (their_slots, their_weights), (our_slots, our_weights) in zip(theirs[:AGREED_STEPS], ours):
-        assert np.array_equal(their_slots, our_slots)
-        np.testing.assert_allclose(their_weights, our_weights, rtol=1e-2)  # small |TD| amplify rounding
-    assert reference.actions[:AGREED_STEPS] == actions[:AGREED_STEPS]
-    np.testing.assert_allclose(reference.losses[:AGREED_STEPS], losses[:AGREED_STEPS], rtol=1e-4, atol=1e-7)
-    assert (ours[0][1] <= 1).all() and (ours[-1][1] > 0).all()
+
+    drawn_by_reference, theirs = [], iter(written)
+    draw, update = Priorities.draw, Priorities.update
+
+    def recording_draw(self, u, size, beta, part):
+        slots, weights = draw(self, u, size, beta, part)
+        drawn_by_reference.append((slots, weights, part))
+        return slots, weights
+
+    def taking_the_trainers_priorities(self, slots, td_errors):
+        our_slots, leaves, largest, our_errors = next(theirs)
+        assert np.array_equal(slots, our_slots)
+        np.testing.assert_allclose(td_errors, our_errors, rtol=1e-3, atol=1e-5)
+        update(self, slots, our_errors)  # the reference's rule on the trainer's errors, ...
+        np.testing.assert_allclose(self.p[slots], leaves, rtol=1e-12)
+        assert self.largest == pytest.approx(largest, rel=1e-12)
+        self.p[slots], self.largest = leaves, largest  # ... and the trainer's bits
+
+    monkeypatch.setattr(Priorities, "draw", recording_draw)
+    monkeypatch.setattr(Priorities, "update", taking_the_trainers_priorities)
+    reference = train_reference(config, run=0, variant=variant)
+
+    assert len(drawn_by_reference) == len(drawn_by_trainer) == len(written) >= 150
+    for (slots, weights, part), (our_indices, our_weights) in zip(drawn_by_reference, drawn_by_trainer):
+        assert np.array_equal(slots[part], our_indices[part])
+        np.testing.assert_allclose(np.where(part, weights, 1.0), our_weights, rtol=1e-6)
+    assert reference.actions == actions
+    np.testing.assert_allclose(reference.losses, losses, rtol=1e-4, atol=1e-7)
+    assert (drawn_by_trainer[0][1] <= 1).all() and (drawn_by_trainer[-1][1] > 0).all()
+    assert any((w < 1).any() for _, w in drawn_by_trainer)  # importance weights were in play
