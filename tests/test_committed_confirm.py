@@ -1,0 +1,157 @@
+"""The committed confirmatory study (data/confirm, from studies/confirm.toml): registered before
+any of its results, every cell at its runs and seeds from one clean commit and the study file's
+hash, and every table the report shows recomputed from the cells, the Holm adjustment and the
+decision rule by hand."""
+
+import hashlib
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+from oymb.analysis import confirm_report
+from oymb.analysis.stats import ALPHA
+from oymb.analysis.study_report import load_cells
+from oymb.experiments.study import cell_paths, finished, load_hypotheses, load_study
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "data"
+STUDY = ROOT / "studies" / "confirm.toml"
+TABLES = ("verdicts", "difficulty", "batches", "goals", "fetch_steps")
+FIGURES = ("forest", "difficulty", "rivals", "goals")
+
+
+def git(*args: str) -> str:
+    return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
+
+
+@pytest.fixture(scope="module")
+def cells():
+    return load_cells(STUDY, DATA / "confirm")
+
+
+@pytest.fixture(scope="module")
+def verdicts():
+    return pd.read_csv(DATA / "tables" / "confirm_verdicts.csv")
+
+
+def table(stem: str) -> pd.DataFrame:
+    return pd.read_csv(DATA / "tables" / f"confirm_{stem}.csv")
+
+
+def assert_same(committed: pd.DataFrame, recomputed: pd.DataFrame, name: str) -> None:
+    assert list(committed.columns) == list(recomputed.columns), name
+    assert len(committed) == len(recomputed), name
+    for column in committed.columns:
+        if pd.api.types.is_numeric_dtype(committed[column]):
+            np.testing.assert_allclose(committed[column], recomputed[column].astype(float), rtol=1e-8,
+                                       equal_nan=True, err_msg=f"{name}.{column}")
+        else:
+            assert list(committed[column]) == list(recomputed[column]), (name, column)
+
+
+def test_every_cell_is_committed_at_its_runs_and_seeds_from_one_clean_commit_and_the_file():
+    digest = hashlib.sha256(STUDY.read_bytes()).hexdigest()
+    commits = set()
+    for cell in load_study(STUDY):
+        csv, meta = cell_paths(DATA / "confirm", cell)
+        assert finished(csv, meta, cell.config), cell.name  # its config and today's training code
+        saved = json.loads(meta.read_text())
+        assert saved["study_file"]["sha256"] == digest, cell.name
+        assert cell.config.seed == 10000  # fresh seeds: every earlier result starts at 0
+        frame = pd.read_csv(csv)
+        assert set(frame.variant) == set(cell.config.variants), cell.name
+        assert sorted(frame.run.unique()) == list(range(cell.config.runs)), cell.name
+        commit = saved["provenance"]["git_commit"]
+        assert len(commit) == 40 and not commit.endswith("-dirty")
+        commits.add(commit)
+    assert len(commits) == 1
+
+
+def test_the_study_file_was_registered_before_any_result_and_never_changed():
+    added = git("log", "--diff-filter=A", "--format=%H", "--", "studies/confirm.toml").splitlines()
+    assert len(added) == 1
+    registered = added[0]
+    assert git("log", "--format=%H", f"{registered}..HEAD", "--", "studies/confirm.toml") == ""
+    ran_at = json.loads(next((DATA / "confirm").glob("*/*.json")).read_text())["provenance"]["git_commit"]
+    data_commits = git("log", "--format=%H", "--", "data/confirm").splitlines()
+    assert data_commits and registered not in data_commits
+    for commit in [ran_at, *data_commits]:  # each descends from the registration
+        subprocess.run(["git", "merge-base", "--is-ancestor", registered, commit], cwd=ROOT, check=True)
+
+
+def test_verdicts_agree_with_the_committed_cells(cells, verdicts):
+    recomputed = confirm_report.hypothesis_table(cells, load_hypotheses(STUDY))
+    assert_same(verdicts, recomputed, "confirm_verdicts")
+
+
+def test_every_registered_comparison_is_in_the_table_once_with_its_runs(verdicts):
+    runs = {cell.name: cell.config.runs for cell in load_study(STUDY)}
+    expected = [(h.name, h.family, cell, v, b) for h in load_hypotheses(STUDY)
+                for cell in h.cells for v, b in h.compare]
+    assert list(verdicts[["hypothesis", "family", "cell", "variant", "baseline"]].itertuples(
+        index=False, name=None)) == expected
+    assert list(verdicts.runs) == [runs[cell] for _, _, cell, _, _ in expected]
+    assert len(expected) == 33
+
+
+def test_holm_and_the_decision_rule_by_hand(verdicts):
+    for family, part in verdicts.groupby("family"):
+        p = part.p_value.to_numpy()
+        m = len(p)
+        adjusted = np.empty(m)
+        running = 0.0
+        for rank, i in enumerate(np.argsort(p, kind="stable")):
+            running = max(running, min(1.0, (m - rank) * p[i]))
+            adjusted[i] = running
+        np.testing.assert_allclose(part.p_holm, adjusted, rtol=1e-9, err_msg=family)  # the CSV keeps 10 digits
+    for r in verdicts.itertuples():
+        defined = not np.isnan([r.ratio, r.ratio_ci_low, r.ratio_ci_high]).any()
+        significant = defined and r.p_holm < ALPHA
+        expected = ("helps" if significant and r.ratio_ci_low > 1 else
+                    "hurts" if significant and r.ratio_ci_high < 1 else "inconclusive")
+        assert r.verdict == expected, (r.cell, r.variant, r.baseline)
+
+
+def test_a_permutation_p_and_a_ratio_straight_from_scipy(cells, verdicts):
+    row = verdicts.iloc[0]
+    last = cells[row.cell].sort_values("episode").groupby(["variant", "run"]).tail(1)
+    by = last.pivot(index="run", columns="variant", values="cumulative_successes")
+    variant, baseline = by[row.variant].to_numpy(float), by[row.baseline].to_numpy(float)
+    assert row.ratio == pytest.approx(variant.mean() / baseline.mean(), rel=1e-9)
+    p = stats.permutation_test((variant, baseline), lambda x, y, axis: x.mean(axis) - y.mean(axis),
+                               permutation_type="samples", vectorized=True, n_resamples=10_000,
+                               random_state=0).pvalue
+    assert row.p_value == pytest.approx(p, rel=1e-9)
+
+
+def test_the_tables_read_beside_the_tests_agree_with_the_cells(cells, verdicts):
+    design = load_study(STUDY)
+    assert_same(table("batches"), confirm_report.batch_success(cells, design), "confirm_batches")
+    assert_same(table("goals"), confirm_report.goal_table(cells["G-robo-multi"]), "confirm_goals")
+    steps = confirm_report.steps_to_rate(cells["F-fetchreach-sac"]).groupby("variant").steps.agg(
+        runs="size", reached=lambda s: int(s.notna().sum()), median="median", mean="mean").reset_index()
+    assert_same(table("fetch_steps"), steps, "confirm_fetch_steps")
+    difficulty = table("difficulty")
+    oymb_her = verdicts[(verdicts.variant == "oymb") & (verdicts.baseline == "her")].reset_index(drop=True)
+    assert list(difficulty.cell) == list(oymb_her.cell)
+    for column in ("ratio", "ratio_ci_low", "ratio_ci_high", "p_holm"):
+        np.testing.assert_allclose(difficulty[column], oymb_her[column], rtol=1e-12, equal_nan=True)
+    assert list(difficulty.verdict) == list(oymb_her.verdict)
+    bitflip = next(cell for cell in design if cell.name == "N-bitflip-8-final")
+    shown = difficulty.set_index("cell").random_play_success["N-bitflip-8-final"]
+    assert shown == confirm_report.random_play(bitflip)
+
+
+def test_report_shows_the_confirmatory_tables_verbatim_and_its_figures_first():
+    report = (ROOT / "REPORT.md").read_text()
+    for stem in TABLES:
+        assert (DATA / "tables" / f"confirm_{stem}.md").read_text().strip() in report, stem
+    for figure in FIGURES:
+        assert f"(data/figures/confirm_{figure}.png)" in report
+        assert (DATA / "figures" / f"confirm_{figure}.png").exists()
+    assert report.index("## The confirmatory study") < report.index("## Beyond the paper")
