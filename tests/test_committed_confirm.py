@@ -108,7 +108,8 @@ def test_holm_and_the_decision_rule_by_hand(verdicts):
         for rank, i in enumerate(np.argsort(p, kind="stable")):
             running = max(running, min(1.0, (m - rank) * p[i]))
             adjusted[i] = running
-        np.testing.assert_allclose(part.p_holm, adjusted, rtol=1e-9, err_msg=family)  # the CSV keeps 10 digits
+        # the CSV keeps 10 significant digits
+        np.testing.assert_allclose(part.p_holm, adjusted, rtol=1e-9, err_msg=family)
     for r in verdicts.itertuples():
         defined = not np.isnan([r.ratio, r.ratio_ci_low, r.ratio_ci_high]).any()
         significant = defined and r.p_holm < ALPHA
