@@ -131,15 +131,15 @@ def test_on_a_single_goal_task_oymb_goals_trains_exactly_as_oymb():
 
 
 def test_robo_multi_rows_record_each_episodes_goal_and_the_real_parts_goals():
-    config = TrainConfig("robo-multi", runs=2, episodes=30, variants=("oymb", "oymb-goals"))
-    frame = LockstepTrainer(config).run()
+    config = TrainConfig("robo-multi", runs=2, episodes=10, variants=("oymb", "oymb-goals"))
+    frame = LockstepTrainer(config).run()  # run 0 meets all three goals, medium or hard among its successes
     assert list(frame.columns) == [*COLUMNS, "goal", "real_fraction_easy", "real_fraction_medium",
                                    "real_fraction_hard"]
     assert set(frame.goal) == {"easy", "medium", "hard"}
     parts = frame[["real_fraction_easy", "real_fraction_medium", "real_fraction_hard"]].sum(axis=1)
     np.testing.assert_allclose(parts, frame.real_fraction, atol=1e-9)
     # a success is the episode's own goal reached: ended before the time limit
-    assert (frame[frame.success == 1].steps < 300).all()
+    assert (frame.success == 1).any() and (frame[frame.success == 1].steps < 300).all()
     split = frame[frame.variant == "oymb-goals"]
     assert (split.real_fraction_medium + split.real_fraction_hard).sum() > 0
 

@@ -15,7 +15,7 @@ from oymb.experiments.run import train
 from oymb.training.config import TrainConfig
 
 TRAIN = [sys.executable, "-m", "oymb", "train", "--task", "robo-medium", "--runs", "2",
-         "--episodes", "50", "--checkpoint-every", "0.2"]  # ~25 checkpoints here; "late" kills at 10
+         "--episodes", "25", "--checkpoint-every", "0.1"]  # ~50 checkpoints here; "late" kills at 10
 
 
 def run_cli(out: Path, *extra: str, **kw) -> subprocess.CompletedProcess:
