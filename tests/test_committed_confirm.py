@@ -6,11 +6,11 @@ decision rule by hand."""
 import hashlib
 import json
 import subprocess
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from committed_helpers import DATA, ROOT, assert_report_shows, assert_same_table
 from scipy import stats
 
 from oymb.analysis import confirm_report
@@ -18,8 +18,6 @@ from oymb.analysis.stats import ALPHA
 from oymb.analysis.study_report import load_cells
 from oymb.experiments.study import cell_paths, finished, load_hypotheses, load_study
 
-ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT / "data"
 STUDY = ROOT / "studies" / "confirm.toml"
 TABLES = ("verdicts", "difficulty", "batches", "goals", "fetch_steps")
 FIGURES = ("forest", "difficulty", "rivals", "goals")
@@ -41,17 +39,6 @@ def verdicts():
 
 def table(stem: str) -> pd.DataFrame:
     return pd.read_csv(DATA / "tables" / f"confirm_{stem}.csv")
-
-
-def assert_same(committed: pd.DataFrame, recomputed: pd.DataFrame, name: str) -> None:
-    assert list(committed.columns) == list(recomputed.columns), name
-    assert len(committed) == len(recomputed), name
-    for column in committed.columns:
-        if pd.api.types.is_numeric_dtype(committed[column]):
-            np.testing.assert_allclose(committed[column], recomputed[column].astype(float), rtol=1e-8,
-                                       equal_nan=True, err_msg=f"{name}.{column}")
-        else:
-            assert list(committed[column]) == list(recomputed[column]), (name, column)
 
 
 def test_every_cell_is_committed_at_its_runs_and_seeds_from_one_clean_commit_and_the_file():
@@ -86,7 +73,7 @@ def test_the_study_file_was_registered_before_any_result_and_never_changed():
 
 def test_verdicts_agree_with_the_committed_cells(cells, verdicts):
     recomputed = confirm_report.hypothesis_table(cells, load_hypotheses(STUDY))
-    assert_same(verdicts, recomputed, "confirm_verdicts")
+    assert_same_table(verdicts, recomputed, "confirm_verdicts")
 
 
 def test_every_registered_comparison_is_in_the_table_once_with_its_runs(verdicts):
@@ -120,8 +107,7 @@ def test_holm_and_the_decision_rule_by_hand(verdicts):
 
 def test_a_permutation_p_and_a_ratio_straight_from_scipy(cells, verdicts):
     row = verdicts.iloc[0]
-    last = cells[row.cell].sort_values("episode").groupby(["variant", "run"]).tail(1)
-    by = last.pivot(index="run", columns="variant", values="cumulative_successes")
+    by = confirm_report.finals(cells[row.cell])
     variant, baseline = by[row.variant].to_numpy(float), by[row.baseline].to_numpy(float)
     assert row.ratio == pytest.approx(variant.mean() / baseline.mean(), rel=1e-9)
     p = stats.permutation_test((variant, baseline), lambda x, y, axis: x.mean(axis) - y.mean(axis),
@@ -132,11 +118,10 @@ def test_a_permutation_p_and_a_ratio_straight_from_scipy(cells, verdicts):
 
 def test_the_tables_read_beside_the_tests_agree_with_the_cells(cells, verdicts):
     design = load_study(STUDY)
-    assert_same(table("batches"), confirm_report.batch_success(cells, design), "confirm_batches")
-    assert_same(table("goals"), confirm_report.goal_table(cells["G-robo-multi"]), "confirm_goals")
-    steps = confirm_report.steps_to_rate(cells["F-fetchreach-sac"]).groupby("variant").steps.agg(
-        runs="size", reached=lambda s: int(s.notna().sum()), median="median", mean="mean").reset_index()
-    assert_same(table("fetch_steps"), steps, "confirm_fetch_steps")
+    assert_same_table(table("batches"), confirm_report.batch_success(cells, design), "confirm_batches")
+    assert_same_table(table("goals"), confirm_report.goal_table(cells["G-robo-multi"]), "confirm_goals")
+    assert_same_table(table("fetch_steps"), confirm_report.steps_table(cells["F-fetchreach-sac"]),
+                      "confirm_fetch_steps")
     difficulty = table("difficulty")
     oymb_her = verdicts[(verdicts.variant == "oymb") & (verdicts.baseline == "her")].reset_index(drop=True)
     assert list(difficulty.cell) == list(oymb_her.cell)
@@ -149,10 +134,7 @@ def test_the_tables_read_beside_the_tests_agree_with_the_cells(cells, verdicts):
 
 
 def test_report_shows_the_confirmatory_tables_verbatim_and_its_figures_first():
+    assert_report_shows(tuple(f"confirm_{stem}" for stem in TABLES),
+                        tuple(f"confirm_{figure}" for figure in FIGURES))
     report = (ROOT / "REPORT.md").read_text()
-    for stem in TABLES:
-        assert (DATA / "tables" / f"confirm_{stem}.md").read_text().strip() in report, stem
-    for figure in FIGURES:
-        assert f"(data/figures/confirm_{figure}.png)" in report
-        assert (DATA / "figures" / f"confirm_{figure}.png").exists()
     assert report.index("## The confirmatory study") < report.index("## Beyond the paper")

@@ -1,15 +1,12 @@
 """The committed paper-scale results in data/ agree with what the code computes from them."""
 
 import json
-from pathlib import Path
 
-import numpy as np
 import pandas as pd
+from committed_helpers import DATA, assert_report_shows, assert_same_table
 
 from oymb.analysis.report import load_results, results_table
 from oymb.envs.tasks import PAPER_TASKS, TASKS
-
-DATA = Path(__file__).resolve().parents[1] / "data"
 
 
 def test_every_task_is_committed_at_paper_scale_with_provenance():
@@ -31,17 +28,9 @@ def test_every_task_is_committed_at_paper_scale_with_provenance():
 def test_results_table_agrees_with_the_results_csvs():
     committed = pd.read_csv(DATA / "tables" / "results.csv")
     recomputed = results_table(load_results(DATA / "results"))
-    assert list(committed.columns) == list(recomputed.columns)
     assert list(committed.task) == list(recomputed.task)
-    for column in committed.columns:
-        if pd.api.types.is_numeric_dtype(recomputed[column]):
-            np.testing.assert_allclose(committed[column], recomputed[column], rtol=1e-8, equal_nan=True)
-        else:  # the variants, claims, families and verdicts
-            assert list(committed[column]) == list(recomputed[column]), column
+    assert_same_table(committed, recomputed, "results")
 
 
 def test_report_shows_the_committed_tables_verbatim():
-    report = (DATA.parent / "REPORT.md").read_text()
-    for name in ("results", "table2_hyperparameters", "table1_lidar", "sb3_bitflip"):
-        table = (DATA / "tables" / f"{name}.md").read_text().strip()
-        assert table in report, f"REPORT.md does not show data/tables/{name}.md as it is"
+    assert_report_shows(("results", "table2_hyperparameters", "table1_lidar", "sb3_bitflip"))

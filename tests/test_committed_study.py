@@ -6,15 +6,12 @@ import json
 from pathlib import Path
 from typing import NamedTuple
 
-import numpy as np
 import pandas as pd
 import pytest
+from committed_helpers import DATA, ROOT, assert_report_shows, assert_same_table
 
 from oymb.analysis.study_report import load_cells, study_tables
 from oymb.experiments.study import cell_paths, finished, load_study
-
-ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT / "data"
 
 
 class Committed(NamedTuple):
@@ -58,23 +55,14 @@ def test_study_tables_agree_with_the_committed_cells(prefix):
         if recomputed.empty:  # a study without that group of cells (fidelity has only A cells)
             assert not path.read_text().strip(), stem
             continue
-        committed = pd.read_csv(path)
-        assert list(committed.columns) == list(recomputed.columns), stem
-        for column in committed.columns:
-            if pd.api.types.is_numeric_dtype(committed[column]):
-                np.testing.assert_allclose(committed[column], recomputed[column], rtol=1e-8, equal_nan=True)
-            else:
-                assert list(committed[column]) == list(recomputed[column]), (stem, column)
+        assert_same_table(pd.read_csv(path), recomputed, stem)
 
 
 @pytest.mark.parametrize("prefix", STUDIES)
 def test_report_shows_the_study_tables_verbatim_and_its_figures(prefix):
-    report = (ROOT / "REPORT.md").read_text()
-    for stem in STUDIES[prefix].tables:
-        assert (DATA / "tables" / f"{prefix}_{stem}.md").read_text().strip() in report, stem
-    for figure in STUDIES[prefix].figures:
-        name = f"{prefix}_{figure}"
-        assert f"(data/figures/{name}.png)" in report and (DATA / "figures" / f"{name}.png").exists()
+    study = STUDIES[prefix]
+    assert_report_shows(tuple(f"{prefix}_{stem}" for stem in study.tables),
+                        tuple(f"{prefix}_{figure}" for figure in study.figures))
 
 
 def test_the_committed_data_stays_small():

@@ -125,3 +125,11 @@ def steps_to_rate(frame: pd.DataFrame, rate: float = 0.9, window: int = 20) -> p
         rows.append({"variant": variant, "run": run, "steps": steps})
     return pd.DataFrame(rows)
 
+
+
+def steps_table(frame: pd.DataFrame, rate: float = 0.9, window: int = 20) -> pd.DataFrame:
+    """Per variant, ``steps_to_rate`` summarised: runs, how many reached the rate, and the median
+    and mean steps of those that did."""
+    steps = steps_to_rate(frame, rate, window).groupby("variant").steps
+    return steps.agg(runs="size", reached=lambda s: int(s.notna().sum()), median="median",
+                     mean="mean").reset_index()
