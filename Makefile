@@ -24,10 +24,12 @@ SB3_SOURCES := oymb/integrations/sb3.py oymb/core/schedules.py oymb/core/checks.
 .PHONY: setup test lint pytest smoke reproduce study confirm fidelity bench clean-smoke
 .DELETE_ON_ERROR:
 
+# --no-compile: byte-compiling every installed file is half the install's time, and only the
+# modules a run imports ever need it (Python compiles and caches those on first import)
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --quiet --no-compile -e '.[dev]'
 	touch $@
 
 setup: $(STAMP)

@@ -2,12 +2,16 @@ import os
 
 import numpy as np
 import pytest
+import torch
 
 from oymb.core.buffer import HerReplayMemory  # noqa: F401 (make_memory's type)
 from oymb.envs.tasks import make_goal_env
 from oymb.experiments.study import LOCAL_ONLY
 
 os.environ.update(LOCAL_ONLY)  # every Ray instance a test starts listens on 127.0.0.1 only
+# one torch thread, as every job and notebook trains: the tests run two at a time beside the
+# smoke pipeline, where a second intra-op thread only spins (a third more CPU time, no faster)
+torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="session")

@@ -1,6 +1,8 @@
-"""A study of lockstep and Stable-Baselines3 cells on the embedded Ray: both cells written, a
+"""A study of lockstep and Stable-Baselines3 cells on the embedded Ray: every cell written, a
 second run does nothing, and the rows are those of the same runs made in one process (and, for
-SB3, made with SB3 directly)."""
+SB3, made with SB3 directly). make smoke runs studies/smoke.toml the same way; this study is the
+smallest that still has every part: runs split into jobs, a HER arm shared by two cells, and
+one job per SB3 run."""
 
 import hashlib
 import json
@@ -8,16 +10,24 @@ import subprocess
 import sys
 
 import pandas as pd
-from study_helpers import ROOT, gunzipped, in_this_process, sb3_by_hand
+from study_helpers import SB3_CELL, gunzipped, in_this_process, sb3_by_hand, study_file
 
 from oymb.experiments.result_files import csv_bytes
 from oymb.experiments.study import load_study
 
+STUDY = (
+    '[cells.easy]\ntask = "robo-easy"\nruns = 3\nepisodes = 4\n'
+    # the same seeds at another lambda: its HER runs are two of easy's, trained once
+    '[cells.easy-lam-half]\ntask = "robo-easy"\nruns = 2\nepisodes = 4\nlam = 0.5\nlam_limit = 0.5\n'
+    + SB3_CELL.replace("cells.s", "cells.bitflip") + 'n_envs = 2\nruns = 2\ntimesteps = 300\n'
+    'algo_kwargs = { learning_starts = 50, batch_size = 16, buffer_size = 1000, '
+    'policy_kwargs = { net_arch = [32] } }\n'
+)
 
-def test_the_smoke_study_runs_lockstep_and_sb3_cells_on_embedded_ray_and_a_rerun_does_nothing(tmp_path):
-    out = tmp_path / "s"
-    command = [sys.executable, "-m", "oymb", "study", str(ROOT / "studies" / "smoke.toml"),
-               "--out", str(out), "--chunk-runs", "3"]
+
+def test_a_study_runs_lockstep_and_sb3_cells_on_embedded_ray_and_a_rerun_does_nothing(tmp_path):
+    path, out = study_file(tmp_path, STUDY), tmp_path / "s"
+    command = [sys.executable, "-m", "oymb", "study", str(path), "--out", str(out), "--chunk-runs", "2"]
     first = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert first.returncode == 0, first.stderr
     jobs = sorted(out.glob("jobs/*/*.csv.gz"))
@@ -28,9 +38,12 @@ def test_the_smoke_study_runs_lockstep_and_sb3_cells_on_embedded_ray_and_a_rerun
     before = written()
     again = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0 and written() == before
-    cells = load_study(ROOT / "studies" / "smoke.toml")
-    assert {cell.runner for cell in cells} == {"lockstep", "sb3"}
-    digest = hashlib.sha256((ROOT / "studies" / "smoke.toml").read_bytes()).hexdigest()
+    cells = load_study(path)
+    assert [cell.runner for cell in cells] == ["lockstep", "lockstep", "sb3"]
+    # easy's two chunks per variant, one oymb job at lambda 0.5 (HER shared), one job per SB3 run
+    assert sorted(p.name for p in out.glob("jobs/robo-easy-*/*.csv.gz")) == [
+        "runs-0000-0001.csv.gz"] * 3 + ["runs-0002-0002.csv.gz"] * 2
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
     for cell in cells:
         assert gunzipped(out / cell.name / f"{cell.name}.csv.gz") == csv_bytes(in_this_process(cell))
         made = json.loads((out / cell.name / f"{cell.name}.json").read_text())
