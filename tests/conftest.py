@@ -1,4 +1,6 @@
+import fcntl
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +14,21 @@ os.environ.update(LOCAL_ONLY)  # every Ray instance a test starts listens on 127
 # one torch thread, as every job and notebook trains: the tests run two at a time beside the
 # smoke pipeline, where a second intra-op thread only spins (a third more CPU time, no faster)
 torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="session")
+def uninterrupted_run(tmp_path_factory) -> Path:
+    """resume_helpers.TRAIN run to the end, once per session: under xdist the workers share the
+    session's folder, and the first to ask makes it while the other waits. Read it, don't write."""
+    from resume_helpers import run_cli
+
+    base = tmp_path_factory.getbasetemp()
+    shared = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "uninterrupted"
+    with open(f"{shared}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (shared / "robo-medium.json").exists():
+            assert run_cli(shared).returncode == 0
+    return shared
 
 
 @pytest.fixture(scope="session")

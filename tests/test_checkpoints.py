@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from test_reliability import TRAIN, checkpoint_files, kill_after, run_cli
+from resume_helpers import CHECKPOINT, TRAIN, checkpoint_files, kill_after, run_cli
 
 from oymb.analysis.report import load_results
 from oymb.experiments import result_files
@@ -21,14 +21,10 @@ from oymb.experiments.result_files import ResultError
 from oymb.experiments.run import JobError, train
 from oymb.training.config import TrainConfig
 
-CHECKPOINT = ".robo-medium.checkpoint"
-
 
 @pytest.fixture(scope="module")
-def uninterrupted(tmp_path_factory) -> bytes:
-    out = tmp_path_factory.mktemp("whole")
-    assert run_cli(out).returncode == 0
-    return (out / "robo-medium.csv").read_bytes()
+def uninterrupted(uninterrupted_run) -> bytes:
+    return (uninterrupted_run / "robo-medium.csv").read_bytes()
 
 
 @pytest.fixture(scope="module")

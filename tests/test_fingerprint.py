@@ -12,7 +12,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = ["--task", "robo-easy", "--runs", "1", "--episodes", "3"]
-HALF_DONE = ["--task", "robo-medium", "--runs", "2", "--episodes", "25", "--checkpoint-every", "0.1"]
+HALF_DONE = ["--task", "robo-medium", "--runs", "2", "--episodes", "15", "--checkpoint-every", "0.1"]
 
 
 def package_copy(tmp_path: Path) -> Path:

@@ -2,53 +2,26 @@
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
+from resume_helpers import checkpoint_files, kill_after, run_cli
 
 from oymb.cli import main
 from oymb.experiments.run import train
 from oymb.training.config import TrainConfig
 
-TRAIN = [sys.executable, "-m", "oymb", "train", "--task", "robo-medium", "--runs", "2",
-         "--episodes", "25", "--checkpoint-every", "0.1"]  # ~50 checkpoints here; "late" kills at 10
-
-
-def run_cli(out: Path, *extra: str, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([*TRAIN, "--out", str(out), *extra], capture_output=True, text=True,
-                          timeout=300, **kw)
-
 
 @pytest.fixture(scope="module")
-def uninterrupted(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("uninterrupted")
-    assert run_cli(out).returncode == 0
+def uninterrupted(uninterrupted_run, tmp_path_factory) -> Path:
+    """A copy of the session's uninterrupted run, which test_finished_results... runs again in."""
+    out = tmp_path_factory.mktemp("uninterrupted") / "out"
+    shutil.copytree(uninterrupted_run, out)
     return out
-
-
-def checkpoint_files(out: Path) -> int:
-    manifest = out / ".robo-medium.checkpoint" / "manifest.json"
-    try:
-        return len(json.loads(manifest.read_text())["files"])
-    except (OSError, ValueError):
-        return 0
-
-
-def kill_after(out: Path, checkpoints: int, sig: int) -> int:
-    """Start training, wait for ``checkpoints`` checkpoint files, send ``sig``; exit status."""
-    proc = subprocess.Popen([*TRAIN, "--out", str(out)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 120
-    while checkpoint_files(out) < checkpoints and proc.poll() is None:
-        assert time.monotonic() < deadline
-        time.sleep(0.02)
-    assert proc.poll() is None, "training finished before the kill"
-    proc.send_signal(sig)
-    return proc.wait(timeout=60)
 
 
 @pytest.mark.parametrize("checkpoints", [1, 4, 10], ids=["early", "mid", "late"])

@@ -19,14 +19,22 @@ CLUSTER_STUDIES = {
 }
 
 
-@pytest.mark.parametrize("kind", CLUSTER_STUDIES)
-def test_a_study_survives_a_node_dying_mid_job_with_the_rows_of_one_process(tmp_path, kind):
-    import ray
+@pytest.fixture(scope="module")
+def cluster():
+    """The cluster's head node, without CPUs, for both cases: each adds its own worker node."""
     from ray.cluster_utils import Cluster
 
     assert all(os.environ[k] == v for k, v in LOCAL_ONLY.items())  # set by conftest
+    head = Cluster(initialize_head=True, head_node_args={"num_cpus": 0})
+    yield head
+    head.shutdown()
+
+
+@pytest.mark.parametrize("kind", CLUSTER_STUDIES)
+def test_a_study_survives_a_node_dying_mid_job_with_the_rows_of_one_process(tmp_path, kind, cluster):
+    import ray
+
     path = study_file(tmp_path, CLUSTER_STUDIES[kind])
-    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 0})
     worker = cluster.add_node(num_cpus=1)
     try:
         ray.init(address=cluster.address, log_to_driver=False)
@@ -49,12 +57,12 @@ def test_a_study_survives_a_node_dying_mid_job_with_the_rows_of_one_process(tmp_
         time.sleep(1)  # partway into the first job, on the only worker node
         assert runner.is_alive() and not list((tmp_path / "out").glob("jobs/*/*.json"))
         cluster.remove_node(worker)
-        cluster.add_node(num_cpus=1)
+        worker = cluster.add_node(num_cpus=1)
         runner.join(timeout=600)
         assert not runner.is_alive() and not failed, failed
     finally:
         ray.shutdown()
-        cluster.shutdown()
+        cluster.remove_node(worker)  # the next case starts with no worker node
     (cell,) = load_study(path)
     assert set(done) == {"lander"} and cell.runner == kind
     assert gunzipped(tmp_path / "out" / "lander" / "lander.csv.gz") == csv_bytes(in_this_process(cell))

@@ -1,0 +1,39 @@
+"""What the kill-and-resume tests share: one real training process on robo-medium that writes a
+checkpoint every 0.1 s (about 30 before it ends here; the latest kill waits for 10), run to the
+end or stopped by a signal."""
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+TRAIN = [sys.executable, "-m", "oymb", "train", "--task", "robo-medium", "--runs", "2",
+         "--episodes", "15", "--checkpoint-every", "0.1"]
+CHECKPOINT = ".robo-medium.checkpoint"
+
+
+def run_cli(out: Path, *extra: str, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([*TRAIN, "--out", str(out), *extra], capture_output=True, text=True,
+                          timeout=300, **kw)
+
+
+def checkpoint_files(out: Path) -> int:
+    manifest = out / CHECKPOINT / "manifest.json"
+    try:
+        return len(json.loads(manifest.read_text())["files"])
+    except (OSError, ValueError):
+        return 0
+
+
+def kill_after(out: Path, checkpoints: int, sig: int) -> int:
+    """Start training, wait for ``checkpoints`` checkpoint files, send ``sig``; exit status."""
+    proc = subprocess.Popen([*TRAIN, "--out", str(out)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while checkpoint_files(out) < checkpoints and proc.poll() is None:
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    assert proc.poll() is None, "training finished before the kill"
+    proc.send_signal(sig)
+    return proc.wait(timeout=60)
