@@ -114,7 +114,7 @@ STUDY_ARGS ?= --chunk-runs 20
 build/smoke/study/.done: studies/smoke.toml $(TRAINING_SOURCES) oymb/experiments/study.py \
 		oymb/experiments/jobs.py oymb/experiments/sb3_runner.py oymb/integrations/sb3.py \
 		oymb/core/schedules.py | $(STAMP)
-	$(PY) -m oymb study $< --out build/smoke/study --chunk-runs 2
+	$(PY) -m oymb study $< --out build/smoke/study --chunk-runs 3
 	touch $@
 
 # the cluster file (FetchPush, 1M steps a seed) on a budget of a few hundred steps: its path works
