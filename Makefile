@@ -24,12 +24,14 @@ SB3_SOURCES := oymb/integrations/sb3.py oymb/core/schedules.py oymb/core/checks.
 .PHONY: setup test lint pytest smoke reproduce study confirm fidelity bench clean-smoke
 .DELETE_ON_ERROR:
 
-# --no-compile: byte-compiling every installed file is half the install's time, and only the
-# modules a run imports ever need it (Python compiles and caches those on first import)
+# pip byte-compiles the installed files one at a time; compileall does it on every core (half
+# the install's time here). Compiled now, not at first import: PYTHONDONTWRITEBYTECODE may be set.
+# A few files are for newer Pythons (torch's py312 tests): pip skips them too, hence the || true.
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet --no-compile -e '.[dev]'
+	$(PY) -W ignore -m compileall -q -j 0 "$$($(PY) -c 'import sysconfig; print(sysconfig.get_path("purelib"))')" > /dev/null || true
 	touch $@
 
 setup: $(STAMP)

@@ -135,8 +135,12 @@ def test_a_second_trainer_on_the_same_out_exits_2_and_the_first_finishes(tmp_pat
     while checkpoint_files(tmp_path) < 1:  # it holds the lock by now
         assert first.poll() is None and time.monotonic() < deadline
         time.sleep(0.02)
-    started = time.monotonic()
-    second = run_cli(tmp_path)
+    first.send_signal(signal.SIGSTOP)  # paused with the lock held, so it cannot finish first
+    try:
+        started = time.monotonic()
+        second = run_cli(tmp_path)
+    finally:
+        first.send_signal(signal.SIGCONT)
     assert time.monotonic() - started < 20
     assert second.returncode == 2 and second.stderr.count("\n") == 1
     assert str(tmp_path) in second.stderr and f"process {first.pid}" in second.stderr
