@@ -1,12 +1,10 @@
 """One list of settings: TrainConfig's fields are the CLI's flags and a study cell's keys, and
 the variant registry is the only place a sampler is named (docs/design.md, "Samplers")."""
 
-import subprocess
-import sys
 
 import pytest
 
-from oymb.cli import build_parser
+from oymb.cli import build_parser, main
 from oymb.core import variants
 from oymb.core.sampler import UniformSampler
 from oymb.experiments.result_files import csv_bytes
@@ -71,10 +69,11 @@ epsilon_horizon = 0.5
     (["--per-eps", "0"], "per_eps must be > 0, got 0.0"),
     (["--per-beta", "1.5"], "per_beta must lie in [0, 1], got 1.5"),
 ])
-def test_bad_sampler_settings_get_one_line_and_exit_2(tmp_path, args, message):
-    result = subprocess.run([sys.executable, "-m", "oymb", "train", "--task", "robo-easy", *args,
-                             "--out", str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
-    assert result.returncode == 2 and result.stderr.count("\n") == 1 and message in result.stderr
+def test_bad_sampler_settings_get_one_line_and_exit_2(tmp_path, capsys, args, message):
+    with pytest.raises(SystemExit) as exit_:  # test_reliability runs one such case as a real process
+        main(["train", "--task", "robo-easy", *args, "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and err.count("\n") == 1 and message in err
     assert not (tmp_path / "out").exists()
 
 
