@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from resume_helpers import run_cli
 
 from oymb.core.buffer import HerReplayMemory  # noqa: F401 (make_memory's type)
 from oymb.envs.tasks import make_goal_env
@@ -20,8 +21,6 @@ torch.set_num_threads(1)
 def uninterrupted_run(tmp_path_factory) -> Path:
     """resume_helpers.TRAIN run to the end, once per session: under xdist the workers share the
     session's folder, and the first to ask makes it while the other waits. Read it, don't write."""
-    from resume_helpers import run_cli
-
     base = tmp_path_factory.getbasetemp()
     shared = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "uninterrupted"
     with open(f"{shared}.lock", "w") as lock:

@@ -8,8 +8,8 @@ import sys
 import time
 from pathlib import Path
 
-TRAIN = [sys.executable, "-m", "oymb", "train", "--task", "robo-medium", "--runs", "2",
-         "--episodes", "15", "--checkpoint-every", "0.1"]
+TRAIN_ARGS = ["--task", "robo-medium", "--runs", "2", "--episodes", "15", "--checkpoint-every", "0.1"]
+TRAIN = [sys.executable, "-m", "oymb", "train", *TRAIN_ARGS]
 CHECKPOINT = ".robo-medium.checkpoint"
 
 
@@ -26,14 +26,21 @@ def checkpoint_files(out: Path) -> int:
         return 0
 
 
-def kill_after(out: Path, checkpoints: int, sig: int) -> int:
-    """Start training, wait for ``checkpoints`` checkpoint files, send ``sig``; exit status."""
+def running(out: Path, checkpoints: int) -> subprocess.Popen:
+    """Training started, once it has written ``checkpoints`` checkpoint files (and so holds the
+    folder's lock), still running."""
     proc = subprocess.Popen([*TRAIN, "--out", str(out)], stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
     while checkpoint_files(out) < checkpoints and proc.poll() is None:
         assert time.monotonic() < deadline
         time.sleep(0.02)
-    assert proc.poll() is None, "training finished before the kill"
+    assert proc.poll() is None, f"training finished before {checkpoints} checkpoint files"
+    return proc
+
+
+def kill_after(out: Path, checkpoints: int, sig: int) -> int:
+    """Start training, wait for ``checkpoints`` checkpoint files, send ``sig``; exit status."""
+    proc = running(out, checkpoints)
     proc.send_signal(sig)
     return proc.wait(timeout=60)

@@ -7,13 +7,12 @@ import json
 import pickle
 import shutil
 import signal
-import subprocess
 import time
 from pathlib import Path
 
 import pandas as pd
 import pytest
-from resume_helpers import CHECKPOINT, TRAIN, checkpoint_files, kill_after, run_cli
+from resume_helpers import CHECKPOINT, kill_after, run_cli, running
 
 from oymb.analysis.report import load_results
 from oymb.experiments import result_files
@@ -129,12 +128,7 @@ def test_a_planted_pickle_is_refused_and_never_loaded(killed, tmp_path, fix_the_
 
 
 def test_a_second_trainer_on_the_same_out_exits_2_and_the_first_finishes(tmp_path, uninterrupted):
-    first = subprocess.Popen([*TRAIN, "--out", str(tmp_path)], stdout=subprocess.DEVNULL,
-                             stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 120
-    while checkpoint_files(tmp_path) < 1:  # it holds the lock by now
-        assert first.poll() is None and time.monotonic() < deadline
-        time.sleep(0.02)
+    first = running(tmp_path, 1)
     first.send_signal(signal.SIGSTOP)  # paused with the lock held, so it cannot finish first
     try:
         started = time.monotonic()

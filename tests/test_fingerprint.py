@@ -10,9 +10,11 @@ import sys
 import time
 from pathlib import Path
 
+from resume_helpers import CHECKPOINT, TRAIN_ARGS
+
 ROOT = Path(__file__).resolve().parents[1]
 FAST = ["--task", "robo-easy", "--runs", "1", "--episodes", "3"]
-HALF_DONE = ["--task", "robo-medium", "--runs", "2", "--episodes", "15", "--checkpoint-every", "0.1"]
+HALF_DONE = TRAIN_ARGS  # the kill-and-resume tests' run
 
 
 def package_copy(tmp_path: Path) -> Path:
@@ -47,7 +49,7 @@ def test_analysis_edits_keep_results_and_checkpoints_and_training_edits_do_not(t
     copy, out = package_copy(tmp_path), tmp_path / "out"
     assert oymb(copy, "train", *FAST, "--out", str(out), cwd=tmp_path).returncode == 0
     half = oymb(copy, "train", *HALF_DONE, "--out", str(out), wait=False, cwd=tmp_path)
-    manifest = out / ".robo-medium.checkpoint" / "manifest.json"
+    manifest = out / CHECKPOINT / "manifest.json"
     deadline = time.monotonic() + 120
     while not manifest.exists():
         assert half.poll() is None and time.monotonic() < deadline

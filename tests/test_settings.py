@@ -1,7 +1,6 @@
 """One list of settings: TrainConfig's fields are the CLI's flags and a study cell's keys, and
 the variant registry is the only place a sampler is named (docs/design.md, "Samplers")."""
 
-
 import pytest
 
 from oymb.cli import build_parser, main
