@@ -7,10 +7,12 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 from study_helpers import ROOT, SB3_CELL, study_file
 
 from oymb.cli import main
+from oymb.experiments.jobs import run_job
 from oymb.experiments.study import (
     StudyError,
     arm_name,
@@ -21,6 +23,7 @@ from oymb.experiments.study import (
     run_study,
 )
 from oymb.experiments.study import study_file as recorded_study_file
+from oymb.training.config import TrainConfig
 
 
 def load_study_text(text: str):
@@ -170,3 +173,19 @@ def test_set_overrides_a_setting_in_every_cell_and_the_results_say_so(tmp_path):
     for bad in ("timesteps", "=3", "timesteps=[1,"):
         with pytest.raises(StudyError, match="expected KEY=VALUE"):
             parse_overrides([bad])
+
+
+def resident_mib() -> float:
+    status = Path("/proc/self/status").read_text().splitlines()
+    (line,) = (line for line in status if line.startswith("VmRSS:"))
+    return int(line.split()[1]) / 1024
+
+
+@pytest.mark.skipif(not Path("/proc/self/clear_refs").exists(), reason="needs Linux's clear_refs")
+def test_a_job_in_a_reused_worker_reports_its_own_peak_memory():
+    """Ray runs many jobs in one worker: a small job after a big allocation reports its own peak."""
+    big = np.ones(80_000_000)  # 610 MiB, touched
+    del big
+    before = resident_mib()
+    peak = run_job(TrainConfig("robo-easy", runs=1, episodes=1).to_dict())["peak_rss_mib"]
+    assert before <= peak < before + 300

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import resource
 import socket
+import sys
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -173,6 +174,26 @@ class Job:
         return runner_of(self.config).cost(self.config)
 
 
+def reset_peak_memory() -> None:
+    """Count this process's peak resident memory afresh from here (Linux's ``clear_refs``), so
+    a job in a reused Ray worker reports its own peak; elsewhere the peak stays the worker's."""
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+    except OSError:
+        pass
+
+
+def peak_memory_mib() -> float:
+    """This process's peak resident memory since ``reset_peak_memory`` (else since it started)."""
+    try:
+        status = Path("/proc/self/status").read_text()
+    except OSError:  # not Linux: the lifetime peak (bytes on macOS, KiB elsewhere)
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        return round(peak / (1024 * 1024 if sys.platform == "darwin" else 1024), 1)
+    (line,) = (line for line in status.splitlines() if line.startswith("VmHWM:"))
+    return round(int(line.split()[1]) / 1024, 1)
+
+
 def run_job(values: dict) -> dict:
     """Train the job whose config is ``values`` (a Ray task's body, one torch thread): its CSV
     bytes, where it ran, its time, steps and peak memory, and its code fingerprint."""
@@ -180,6 +201,7 @@ def run_job(values: dict) -> dict:
 
     runner = RUNNERS[values.get("runner", "lockstep")]
     torch.set_num_threads(JOB_THREADS)
+    reset_peak_memory()
     started = time.monotonic()
     frame, steps = runner.train(runner.from_dict(values))
     import ray
@@ -187,5 +209,5 @@ def run_job(values: dict) -> dict:
     node = ray.get_runtime_context().get_node_id() if ray.is_initialized() else "local"
     return {"csv": csv_bytes(frame), "host": socket.gethostname(), "node": node,
             "wall_time_s": round(time.monotonic() - started, 2), "agent_steps": steps,
-            "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+            "peak_rss_mib": peak_memory_mib(),
             "code_fingerprint": runner.fingerprint()}

@@ -2,18 +2,19 @@
 
 A study file names its cells (README.md, "Running a study on a cluster", shows one). A cell is
 a lockstep cell (a task of the task table, ``TrainConfig``'s settings) or, with ``runner =
-"sb3"``, a Stable-Baselines3 cell (``oymb.experiments.sb3_runner.SB3Config``); ``oymb.experiments.jobs``
-holds what the two runners differ in. Each variant of a cell is an *arm*: the variant with the settings it
-depends on (a HER arm does not depend on lambda's schedule). Cells that share an arm share its
-runs, so a HER baseline is trained once for every cell that compares against it. Every arm's
-runs are split into jobs of at most ``chunk_runs`` runs (one run per SB3 job), each a Ray task
-with one CPU and one torch thread, in a fresh worker process. Without an address Ray starts on
-this machine, listening on loopback only; with one (``--address`` or ``RAY_ADDRESS``) it joins
-that cluster. Jobs send their rows back to the driver, which writes each finished job under
-``<out>/jobs/<arm>/`` and each complete cell as ``<out>/<cell>/<cell>.csv.gz`` and ``.json``,
-all atomically; running the same command again skips what is finished. Ray retries a job
-whose worker or node dies; a run's rows do not depend on its job, so the retry gives the same
-rows.
+"sb3"``, a Stable-Baselines3 cell (``oymb.experiments.sb3_runner.SB3Config``);
+``oymb.experiments.jobs`` holds what the two runners differ in. Each variant of a cell is an
+*arm*: the variant with the settings it depends on (a HER arm does not depend on lambda's
+schedule). Cells that share an arm share its runs, so a HER baseline is trained once for every
+cell that compares against it. Every arm's runs are split into jobs of at most ``chunk_runs``
+runs (one run per SB3 job), each a Ray task with one CPU and one torch thread. Ray reuses its
+worker processes across jobs (starting one and importing torch costs more than a small job);
+each job reports its own peak memory. Without an address Ray starts on this machine, listening
+on loopback only; with one (``--address`` or ``RAY_ADDRESS``) it joins that cluster. Jobs send
+their rows back to the driver, which writes each finished job under ``<out>/jobs/<arm>/`` and
+each complete cell as ``<out>/<cell>/<cell>.csv.gz`` and ``.json``, all atomically; running the
+same command again skips what is finished. Ray retries a job whose worker or node dies; a run's
+rows do not depend on its job, so the retry gives the same rows.
 """
 
 from __future__ import annotations
@@ -280,7 +281,7 @@ def run_jobs(out: Path, todo: list[Job], total: int, address: str | None, progre
     import ray
 
     connect(address)
-    remote = ray.remote(num_cpus=1, max_retries=5, max_calls=1)(run_job)
+    remote = ray.remote(num_cpus=1, max_retries=5)(run_job)
     pending = {remote.remote(job.config.to_dict()): job for job in todo}
     steps, started = 0, time.monotonic()
     with tqdm(total=total, initial=total - len(todo), desc="study", unit="job",
