@@ -1,21 +1,33 @@
 """What the kill-and-resume tests share: one real training process on robo-medium that writes a
-checkpoint every 0.1 s (about 30 before it ends here; the latest kill waits for 10), run to the
-end or stopped by a signal."""
+checkpoint every 0.1 s (about 30 before it ends here; the latest kill waits for 10), stopped by
+a signal, and the same command run to the end or resumed through the CLI's ``main`` in this
+process (a new process would run the same code after importing torch for seconds)."""
 
+import contextlib
+import io
 import json
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+from oymb.cli import main
+
 TRAIN_ARGS = ["--task", "robo-medium", "--runs", "2", "--episodes", "15", "--checkpoint-every", "0.1"]
 TRAIN = [sys.executable, "-m", "oymb", "train", *TRAIN_ARGS]
 CHECKPOINT = ".robo-medium.checkpoint"
 
 
-def run_cli(out: Path, *extra: str, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([*TRAIN, "--out", str(out), *extra], capture_output=True, text=True,
-                          timeout=300, **kw)
+def run_cli(out: Path, *extra: str) -> subprocess.CompletedProcess:
+    """``oymb train`` with TRAIN_ARGS into ``out``, in this process: its exit status and output."""
+    args = ["train", *TRAIN_ARGS, "--out", str(out), *extra]
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        try:
+            code = main(args)
+        except SystemExit as e:  # argparse's exit 2 for a refused command
+            code = e.code
+    return subprocess.CompletedProcess(args, code, stdout.getvalue(), stderr.getvalue())
 
 
 def checkpoint_files(out: Path) -> int:
