@@ -12,7 +12,6 @@ every run has finished. While it trains it checkpoints into ``<out>/.<task>.chec
 from __future__ import annotations
 
 import os
-import resource
 import signal
 import sys
 import threading
@@ -25,7 +24,7 @@ import torch
 from tqdm.auto import tqdm
 
 from oymb.experiments.checkpoint import CheckpointError, Checkpoints
-from oymb.experiments.jobs import identity, same_job
+from oymb.experiments.jobs import identity, peak_memory_mib, same_job
 from oymb.experiments.lock import FolderLock, LockedError
 from oymb.experiments.provenance import provenance
 from oymb.experiments.result_files import ResultError, read_verified_csv, write_result
@@ -193,7 +192,7 @@ def _train_locked(config, out, checkpoint_every, progress, log_every, replace_st
         **identity(config),
         "provenance": provenance(),
         "wall_time_s": round(elapsed(), 1),
-        "peak_memory_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "peak_memory_mib": peak_memory_mib(),
         "agents": len(trainer.agents),
         "agent_steps": int(results["steps"].sum()),
     })
