@@ -19,7 +19,7 @@ torch.set_num_threads(1)
 
 @pytest.fixture(scope="session")
 def uninterrupted_run(tmp_path_factory) -> Path:
-    """resume_helpers.TRAIN run to the end, once per session: under xdist the workers share the
+    """resume_helpers.run_cli's run to the end, once per session: under xdist the workers share the
     session's folder, and the first to ask makes it while the other waits. Read it, don't write."""
     base = tmp_path_factory.getbasetemp()
     shared = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "uninterrupted"
