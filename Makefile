@@ -24,15 +24,24 @@ SB3_SOURCES := oymb/integrations/sb3.py oymb/core/schedules.py oymb/core/checks.
 .PHONY: setup test lint pytest smoke reproduce study confirm fidelity bench clean-smoke
 .DELETE_ON_ERROR:
 
-# pip byte-compiles the installed files one at a time; compileall does it on every core (half
-# the install's time here). Compiled now, not at first import: PYTHONDONTWRITEBYTECODE may be set.
-# A few files are for newer Pythons (torch's py312 tests): pip skips them too, hence the || true.
+# torch through pip, which reads this machine's pip settings (here a CPU build on disk, where uv
+# would download a CUDA build of several GB), then the rest through uv, which downloads in
+# parallel and keeps the torch it finds: the same versions as pip alone, in a fraction of the
+# time. No byte-compiling: see PYTHONPYCACHEPREFIX below.
+UV := uv==0.13.15
+TORCH = $$($(PY) -c "import tomllib; print(*[d for d in tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies'] if d.startswith('torch==')])")
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet --no-compile -e '.[dev]'
-	$(PY) -W ignore -m compileall -q -j 0 "$$($(PY) -c 'import sysconfig; print(sysconfig.get_path("purelib"))')" > /dev/null || true
+	$(PY) -m pip install --quiet --no-compile $(UV) "$(TORCH)"
+	$(VENV)/bin/uv pip install --quiet --python $(PY) -e '.[dev]'
 	touch $@
+
+# make's Python processes cache each module's bytecode under .venv/ when they first import it,
+# whatever PYTHONDONTWRITEBYTECODE says (it is set here): one compile per module for every later
+# process, of the few thousand modules anything imports (compiling all 17,000 files of the
+# install cost more), and nothing written beside the sources
+export PYTHONPYCACHEPREFIX := $(abspath $(VENV))/pycache
+export PYTHONDONTWRITEBYTECODE :=
 
 setup: $(STAMP)
 
