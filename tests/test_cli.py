@@ -21,6 +21,24 @@ def test_help_lists_the_tasks():
     assert "--lam-limit" in out and "--out" in out
 
 
+def test_a_command_that_trains_nothing_answers_without_importing_torch(tmp_path):
+    """Help, a refused flag and reused results: none of them waits seconds for torch."""
+    fast = ["train", "--task", "robo-easy", "--runs", "1", "--episodes", "1", "--out", str(tmp_path)]
+    subprocess.run([sys.executable, "-m", "oymb", *fast], check=True, capture_output=True)
+    script = f"""import sys
+from oymb.cli import main
+for argv in (["train", "--help"], ["train", "--task", "robo-easy", "--lam", "x"], {fast!r}):
+    try:
+        print(main(argv))
+    except SystemExit as e:
+        print(e.code)
+print("torch" in sys.modules)
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    assert done.stdout.splitlines()[-4:] == ["0", "2", "0", "False"], done.stdout + done.stderr
+    assert "reused the results" in done.stderr
+
+
 def test_train_writes_the_tidy_csv_and_provenance_json(tmp_path):
     out = tmp_path / "x"
     subprocess.run([sys.executable, "-m", "oymb", "train", "--task", "robo-easy", "--runs", "2",

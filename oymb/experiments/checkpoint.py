@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from oymb.experiments.result_files import ResultError, atomic_write_bytes
 
@@ -30,6 +29,8 @@ TREE = "__tree__"
 
 def flatten(value, arrays: dict[str, np.ndarray]):
     """``value`` as JSON-able data, every array moved into ``arrays`` and referenced by key."""
+    import torch  # here, not at the top: a command that trains nothing need not load torch
+
     if isinstance(value, torch.Tensor):
         key = f"a{len(arrays)}"
         arrays[key] = value.detach().cpu().numpy()
@@ -58,6 +59,8 @@ def unflatten(tree, arrays):
         if "__array__" in tree:
             return arrays[tree["__array__"]]
         if "__tensor__" in tree:
+            import torch
+
             return torch.from_numpy(np.array(arrays[tree["__tensor__"]]))
         return {k: unflatten(v, arrays) for k, v in tree["__dict__"].items()}
     return tree

@@ -18,9 +18,9 @@ import threading
 import time
 from contextlib import closing, contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
-import torch
 from tqdm.auto import tqdm
 
 from oymb.experiments.checkpoint import CheckpointError, Checkpoints
@@ -29,7 +29,9 @@ from oymb.experiments.lock import FolderLock, LockedError
 from oymb.experiments.provenance import provenance
 from oymb.experiments.result_files import ResultError, read_verified_csv, write_result
 from oymb.training.config import TrainConfig
-from oymb.training.trainer import LockstepTrainer
+
+if TYPE_CHECKING:
+    from oymb.training.trainer import LockstepTrainer  # imported where a job trains, with torch
 
 DEFAULT_THREADS = 1
 """Torch intra-op threads for training: one is fastest on a 2-vCPU machine and lets
@@ -139,22 +141,26 @@ def train(
     damaged checkpoint, a failed write), ``Interrupted`` and ``DivergenceError``.
     """
     config = config.resolve()
-    torch.set_num_threads(threads or DEFAULT_THREADS)
     out = Path(out)
     check_out_dir(out)
     try:
         with FolderLock(out, config.task, f"training {config.task}"):
-            return _train_locked(config, out, checkpoint_every, progress, log_every, replace_stale)
+            return _train_locked(config, out, checkpoint_every, progress, log_every, replace_stale, threads)
     except (LockedError, CheckpointError, ResultError) as e:
         raise JobError(str(e)) from None
 
 
-def _train_locked(config, out, checkpoint_every, progress, log_every, replace_stale) -> pd.DataFrame:
+def _train_locked(config, out, checkpoint_every, progress, log_every, replace_stale, threads) -> pd.DataFrame:
     done = finished_results(config, out, replace_stale)
     if done is not None:
         if progress is not True:
             say(f"{config.task}: reused the results in {out} (same config and code)")
         return done
+    import torch  # only now: a refused command or reused results answer without loading torch
+
+    from oymb.training.trainer import LockstepTrainer
+
+    torch.set_num_threads(threads or DEFAULT_THREADS)
     trainer = LockstepTrainer(config)
     checkpoints = Checkpoints(out, config.task, identity(config))
     if checkpoints.restore(trainer, replace_stale, say=say):
