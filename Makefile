@@ -26,8 +26,9 @@ SB3_SOURCES := oymb/integrations/sb3.py oymb/core/schedules.py oymb/core/checks.
 
 # torch through pip, which reads this machine's pip settings (here a CPU build on disk, where uv
 # would download a CUDA build of several GB), then the rest through uv, which downloads in
-# parallel and keeps the torch it finds: the same versions as pip alone, in a fraction of the
-# time. No byte-compiling: see PYTHONPYCACHEPREFIX below.
+# parallel and keeps the torch it finds: the versions pip alone would install (but one package
+# left out: pyproject.toml, [tool.uv]) in a fraction of the time. No byte-compiling: see
+# PYTHONPYCACHEPREFIX below.
 UV := uv==0.13.15
 TORCH = $$($(PY) -c "import tomllib; print(*[d for d in tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies'] if d.startswith('torch==')])")
 $(STAMP): pyproject.toml
