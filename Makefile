@@ -27,20 +27,24 @@ SB3_SOURCES := oymb/integrations/sb3.py oymb/core/schedules.py oymb/core/checks.
 # torch through pip, which reads this machine's pip settings (here a CPU build on disk, where uv
 # would download a CUDA build of several GB), then the rest through uv, which downloads in
 # parallel and keeps the torch it finds: the versions pip alone would install (but one package
-# left out: pyproject.toml, [tool.uv]) in a fraction of the time. No byte-compiling: see
-# PYTHONPYCACHEPREFIX below.
+# left out: pyproject.toml, [tool.uv]; uninstalled from a .venv made before) in a fraction of the
+# time. No byte-compiling: see PYTHONPYCACHEPREFIX below.
 UV := uv==0.13.15
-TORCH = $$($(PY) -c "import tomllib; print(*[d for d in tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies'] if d.startswith('torch==')])")
+# pyproject(EXPRESSION): EXPRESSION of pyproject.toml's contents p, at recipe time
+pyproject = $$($(PY) -c "import tomllib; p = tomllib.load(open('pyproject.toml', 'rb')); print(*$(1))")
+TORCH = $(call pyproject,[next(d for d in p['project']['dependencies'] if d.startswith('torch=='))])
+LEFT_OUT = $(call pyproject,p['tool']['uv']['exclude-dependencies'])
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --no-compile $(UV) "$(TORCH)"
 	$(VENV)/bin/uv pip install --quiet --python $(PY) -e '.[dev]'
+	$(VENV)/bin/uv pip uninstall --quiet --python $(PY) $(LEFT_OUT)
 	touch $@
 
-# make's Python processes cache each module's bytecode under .venv/ when they first import it,
-# whatever PYTHONDONTWRITEBYTECODE says (it is set here): one compile per module for every later
-# process, of the few thousand modules anything imports (compiling all 17,000 files of the
-# install cost more), and nothing written beside the sources
+# the Python processes of make's recipes cache each module's bytecode under .venv/ when they
+# first import it, whatever PYTHONDONTWRITEBYTECODE says (it is set here): one compile per module
+# for every later process, of the few thousand modules anything imports (compiling all 17,000
+# files of the install cost more), and nothing written beside the sources
 export PYTHONPYCACHEPREFIX := $(abspath $(VENV))/pycache
 export PYTHONDONTWRITEBYTECODE :=
 

@@ -67,9 +67,11 @@ class Copy:
         return "".join(said), ran
 
     def files(self) -> dict[str, str]:
-        """Every file's SHA-256 but the stamps (ignored by git), by path."""
+        """Every file's SHA-256 but the stamps (ignored by git) and the venv's (its bytecode
+        cache), by path."""
         return {p.relative_to(self.dir).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
-                for p in self.dir.rglob("*") if p.is_file() and p.suffix != ".stale"}
+                for p in self.dir.rglob("*")
+                if p.is_file() and p.suffix != ".stale" and p.relative_to(self.dir).parts[0] != "venv"}
 
 
 @pytest.fixture
