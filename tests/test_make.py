@@ -71,7 +71,7 @@ class Copy:
         cache), by path."""
         return {p.relative_to(self.dir).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
                 for p in self.dir.rglob("*")
-                if p.is_file() and p.suffix != ".stale" and p.relative_to(self.dir).parts[0] != "venv"}
+                if p.is_file() and p.suffix != ".stale" and self.dir / "venv" not in p.parents}
 
 
 @pytest.fixture
