@@ -15,8 +15,11 @@ PAPERMILL = $(PY) -m papermill --no-progress-bar --log-output -k python3
 # the smoke pipeline: every notebook, a few short episodes
 SMOKE_TASK_ARGS := -p runs 2 -p episodes 3
 SMOKE_FIGURE1_ARGS := -p episodes 6 -p draws 20 -y "schedule_starts: [0, 2, 4]"
-SMOKE_SB3_ARGS := -p study studies/smoke-sb3.toml -p out build/smoke/study-sb3
-SMOKE_SB3_CELLS := study-sb3/S-sb3-bitflip-4
+# the smoke sb3 notebook renders the SB3 cell of studies/smoke.toml, trained by the smoke study
+# first (tests/test_make.py empties SMOKE_SB3_AFTER: it runs the notebook jobs alone)
+SMOKE_SB3_ARGS := -p study studies/smoke.toml -p out build/smoke/study
+SMOKE_SB3_CELLS := study/S-sb3-bitflip-4
+SMOKE_SB3_AFTER ?= build/smoke/study/.done
 # the code a Stable-Baselines3 run uses (what an SB3 job's fingerprint hashes)
 SB3_SOURCES := oymb/integrations/sb3.py oymb/core/schedules.py oymb/core/checks.py \
 	oymb/experiments/sb3_runner.py
@@ -97,9 +100,10 @@ REPORT_WRITES := figures/figure3_lunarlander.png figures/figure3_mountaincar.png
 SB3_WRITES := figures/sb3_bitflip.png tables/sb3_bitflip.csv tables/sb3_bitflip.md
 SB3_CELLS := $(foreach c,final future,study-sb3/sb3-bitflip-15-$(c))
 
-# pipeline(ROOT, TASK_ARGS, FIGURE1_ARGS, SB3_ARGS, SB3_CELLS): the jobs that build
+# pipeline(ROOT, TASK_ARGS, FIGURE1_ARGS, SB3_ARGS, SB3_CELLS, SB3_AFTER): the jobs that build
 # ROOT/{notebooks,results,figures,tables}; SB3_CELLS are the folders (under ROOT) of the SB3
-# study cells the sb3 notebook trains (as a study: finished jobs reused) and renders
+# study cells the sb3 notebook trains (as a study: finished jobs reused) and renders, after
+# SB3_AFTER (targets) is made
 define pipeline
 $(foreach t,$(TASKS),$(eval $(call job,$(1),task-$(t),notebooks/task.ipynb,$(TRAINING_SOURCES),\
 	results/$(t).csv results/$(t).json,-p root $(1) -p task $(t) $(2))))
@@ -111,6 +115,7 @@ $(eval $(call job,$(1),report,notebooks/report.ipynb,$(ANALYSIS_SOURCES),$(REPOR
 $(eval $(call job,$(1),sb3,notebooks/sb3.ipynb,$(SB3_SOURCES) oymb/experiments/study.py \
 	oymb/experiments/jobs.py $(ANALYSIS_SOURCES) oymb/analysis/sb3_plots.py $(word 3,$(4)),\
 	$(SB3_WRITES) $(foreach c,$(5),$(c)/$(notdir $(c)).csv.gz $(c)/$(notdir $(c)).json),-p root $(1) $(4)))
+$(1)/notebooks/sb3.ipynb: | $(6)
 $(1)/all: $(foreach j,$(TASK_JOBS) figure1 robo report sb3,$(1)/notebooks/$(j).ipynb)
 endef
 
@@ -119,7 +124,8 @@ endef
 DATA_TASK_ARGS ?=
 DATA_SB3_ARGS := -p study studies/sb3.toml -p out data/study-sb3
 $(eval $(call pipeline,data,$(DATA_TASK_ARGS),$(DATA_TASK_ARGS),$(DATA_SB3_ARGS),$(SB3_CELLS)))
-$(eval $(call pipeline,build/smoke,$(SMOKE_TASK_ARGS),$(SMOKE_FIGURE1_ARGS),$(SMOKE_SB3_ARGS),$(SMOKE_SB3_CELLS)))
+$(eval $(call pipeline,build/smoke,$(SMOKE_TASK_ARGS),$(SMOKE_FIGURE1_ARGS),$(SMOKE_SB3_ARGS),$(SMOKE_SB3_CELLS),\
+	$(SMOKE_SB3_AFTER)))
 
 reproduce: data/all
 smoke: build/smoke/all build/smoke/notebooks/study.ipynb build/smoke/fetch-cluster/.done

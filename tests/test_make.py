@@ -52,7 +52,7 @@ class Copy:
         """make's output (papermill is the stand-in; the venv counts as installed)."""
         done = subprocess.run(
             ["make", "--no-print-directory", f"VENV={self.dir / 'venv'}", f"PYTHON={sys.executable}",
-             f"PAPERMILL={sys.executable} papermill.py", *args, f"{ROOT}/all"],
+             f"PAPERMILL={sys.executable} papermill.py", "SMOKE_SB3_AFTER=", *args, f"{ROOT}/all"],
             cwd=self.dir, capture_output=True, text=True, env={**os.environ, "MAKEFLAGS": ""})
         assert done.returncode == 0, done.stdout + done.stderr
         return done.stdout
@@ -100,7 +100,7 @@ def test_removed_results_retrain_every_job_that_writes_them(built):
     shutil.rmtree(results(built))
     _, ran = built.make()
     assert ran == ALL_JOBS - {"robo", "sb3"}  # robo writes no results and reads none; sb3 writes a study
-    shutil.rmtree(built.dir / ROOT / "study-sb3" / "S-sb3-bitflip-4")
+    shutil.rmtree(built.dir / ROOT / "study" / "S-sb3-bitflip-4")
     _, ran = built.make()
     assert ran == {"sb3"}  # its study's cell, rebuilt by the notebook that trains and renders it
 
