@@ -1,7 +1,9 @@
 """What the kill-and-resume tests share: one real training process on robo-medium that writes a
 checkpoint every 0.1 s (about 30 before it ends here; the latest kill waits for 10), stopped by
-a signal, and the same command run to the end or resumed through the CLI's ``main`` in this
-process (a new process would run the same code after importing torch for seconds)."""
+a signal, and the same job run to the end or resumed through the CLI's ``main`` in this process
+(a new process would run the same code after importing torch for seconds) at the default
+interval, so that a run which writes no checkpoint before it ends is what a resumed one must
+equal."""
 
 import contextlib
 import io
@@ -13,8 +15,9 @@ from pathlib import Path
 
 from oymb.cli import main
 
-TRAIN_ARGS = ["--task", "robo-medium", "--runs", "2", "--episodes", "15", "--checkpoint-every", "0.1"]
-TRAIN = [sys.executable, "-m", "oymb", "train", *TRAIN_ARGS]
+TRAIN_ARGS = ["--task", "robo-medium", "--runs", "2", "--episodes", "15"]
+EVERY_TENTH_SECOND = ["--checkpoint-every", "0.1"]
+TRAIN = [sys.executable, "-m", "oymb", "train", *TRAIN_ARGS, *EVERY_TENTH_SECOND]
 CHECKPOINT = ".robo-medium.checkpoint"
 
 

@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from resume_helpers import CHECKPOINT, TRAIN_ARGS
+from resume_helpers import CHECKPOINT, EVERY_TENTH_SECOND, TRAIN_ARGS
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = ["--task", "robo-easy", "--runs", "1", "--episodes", "3"]
@@ -48,7 +48,7 @@ def edit(path: Path, old: str, new: str) -> None:
 def test_analysis_edits_keep_results_and_checkpoints_and_training_edits_do_not(tmp_path):
     copy, out = package_copy(tmp_path), tmp_path / "out"
     assert oymb(copy, "train", *FAST, "--out", str(out), cwd=tmp_path).returncode == 0
-    half = oymb(copy, "train", *HALF_DONE, "--out", str(out), wait=False, cwd=tmp_path)
+    half = oymb(copy, "train", *HALF_DONE, *EVERY_TENTH_SECOND, "--out", str(out), wait=False, cwd=tmp_path)
     manifest = out / CHECKPOINT / "manifest.json"
     deadline = time.monotonic() + 120
     while not manifest.exists():
