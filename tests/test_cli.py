@@ -6,6 +6,7 @@ import sys
 
 import pandas as pd
 
+from oymb.cli import main
 from oymb.envs.tasks import TASKS
 from oymb.training.episodes import COLUMNS
 
@@ -24,7 +25,7 @@ def test_help_lists_the_tasks():
 def test_a_command_that_trains_nothing_answers_without_importing_torch(tmp_path):
     """Help, a refused flag and reused results: none of them waits seconds for torch."""
     fast = ["train", "--task", "robo-easy", "--runs", "1", "--episodes", "1", "--out", str(tmp_path)]
-    subprocess.run([sys.executable, "-m", "oymb", *fast], check=True, capture_output=True)
+    assert main(fast) == 0  # trained here, where torch is loaded anyway
     script = f"""import sys
 from oymb.cli import main
 for argv in (["train", "--help"], ["train", "--task", "robo-easy", "--lam", "x"], {fast!r}):
@@ -41,8 +42,7 @@ print("torch" in sys.modules)
 
 def test_train_writes_the_tidy_csv_and_provenance_json(tmp_path):
     out = tmp_path / "x"
-    subprocess.run([sys.executable, "-m", "oymb", "train", "--task", "robo-easy", "--runs", "2",
-                    "--episodes", "4", "--out", str(out)], check=True, capture_output=True)
+    assert main(["train", "--task", "robo-easy", "--runs", "2", "--episodes", "4", "--out", str(out)]) == 0
     frame = pd.read_csv(out / "robo-easy.csv")
     assert set(REQUIRED) <= set(frame.columns) and list(frame.columns) == COLUMNS
     assert len(frame) == 2 * 2 * 4
