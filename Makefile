@@ -102,8 +102,8 @@ SB3_CELLS := $(foreach c,final future,study-sb3/sb3-bitflip-15-$(c))
 
 # pipeline(ROOT, TASK_ARGS, FIGURE1_ARGS, SB3_ARGS, SB3_CELLS, SB3_AFTER): the jobs that build
 # ROOT/{notebooks,results,figures,tables}; SB3_CELLS are the folders (under ROOT) of the SB3
-# study cells the sb3 notebook trains (as a study: finished jobs reused) and renders, after
-# SB3_AFTER (targets) is made
+# study cells the sb3 notebook trains (as a study: finished jobs reused) and renders; its
+# freshness check, and so the notebook, waits for SB3_AFTER (targets), which may write those cells
 define pipeline
 $(foreach t,$(TASKS),$(eval $(call job,$(1),task-$(t),notebooks/task.ipynb,$(TRAINING_SOURCES),\
 	results/$(t).csv results/$(t).json,-p root $(1) -p task $(t) $(2))))
@@ -115,7 +115,7 @@ $(eval $(call job,$(1),report,notebooks/report.ipynb,$(ANALYSIS_SOURCES),$(REPOR
 $(eval $(call job,$(1),sb3,notebooks/sb3.ipynb,$(SB3_SOURCES) oymb/experiments/study.py \
 	oymb/experiments/jobs.py $(ANALYSIS_SOURCES) oymb/analysis/sb3_plots.py $(word 3,$(4)),\
 	$(SB3_WRITES) $(foreach c,$(5),$(c)/$(notdir $(c)).csv.gz $(c)/$(notdir $(c)).json),-p root $(1) $(4)))
-$(1)/notebooks/sb3.ipynb: | $(6)
+$(1)/.make/sb3.stale: | $(6)
 $(1)/all: $(foreach j,$(TASK_JOBS) figure1 robo report sb3,$(1)/notebooks/$(j).ipynb)
 endef
 
