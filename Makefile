@@ -163,9 +163,9 @@ confirm: | $(STAMP)
 	$(MAKE) data/notebooks/confirm.ipynb
 
 # its notebook: the registered comparisons judged, and what is read beside them
-CONFIRM_WRITES := $(foreach f,forest difficulty rivals goals,figures/confirm_$(f).png) \
-	$(foreach t,verdicts difficulty batches goals fetch_steps,tables/confirm_$(t).csv tables/confirm_$(t).md)
-$(eval $(call job,data,confirm,notebooks/confirm.ipynb,studies/confirm.toml oymb/analysis/confirm_report.py \
+CONFIRM_WRITES := $(foreach f,forest pairs profiles difficulty rivals goals,figures/confirm_$(f).png) \
+	$(foreach t,verdicts aggregates learning difficulty batches goals fetch_steps,tables/confirm_$(t).csv tables/confirm_$(t).md)
+$(eval $(call job,data,confirm,notebooks/confirm.ipynb,studies/confirm.toml oymb/analysis/confirm_report.py oymb/analysis/aggregates.py \
 	oymb/analysis/study_report.py oymb/experiments/study.py oymb/envs/tasks.py oymb/envs/goal_envs.py \
 	oymb/envs/robo.py $(ANALYSIS_SOURCES) $(sort $(wildcard data/confirm/*/*.csv.gz data/confirm/*/*.json)),\
 	$(CONFIRM_WRITES),-p root data -p study studies/confirm.toml -p out data/confirm))

@@ -13,14 +13,14 @@ import pytest
 from committed_helpers import DATA, ROOT, assert_report_shows, assert_same_table
 from scipy import stats
 
-from oymb.analysis import confirm_report
+from oymb.analysis import aggregates, confirm_report
 from oymb.analysis.stats import ALPHA
 from oymb.analysis.study_report import load_cells
 from oymb.experiments.study import cell_paths, finished, load_hypotheses, load_study
 
 STUDY = ROOT / "studies" / "confirm.toml"
-TABLES = ("verdicts", "difficulty", "batches", "goals", "fetch_steps")
-FIGURES = ("forest", "difficulty", "rivals", "goals")
+TABLES = ("verdicts", "aggregates", "learning", "difficulty", "batches", "goals", "fetch_steps")
+FIGURES = ("forest", "pairs", "profiles", "difficulty", "rivals", "goals")
 
 
 def git(*args: str) -> str:
@@ -122,6 +122,9 @@ def test_the_tables_read_beside_the_tests_agree_with_the_cells(cells, verdicts):
     assert_same_table(table("goals"), confirm_report.goal_table(cells["G-robo-multi"]), "confirm_goals")
     assert_same_table(table("fetch_steps"), confirm_report.steps_table(cells["F-fetchreach-sac"]),
                       "confirm_fetch_steps")
+    assert_same_table(table("learning"), confirm_report.learning_table(cells), "confirm_learning")
+    scores = aggregates.family_scores(cells, load_hypotheses(STUDY))
+    assert_same_table(table("aggregates"), aggregates.aggregate_table(scores), "confirm_aggregates")
     difficulty = table("difficulty")
     oymb_her = verdicts[(verdicts.variant == "oymb") & (verdicts.baseline == "her")].reset_index(drop=True)
     assert list(difficulty.cell) == list(oymb_her.cell)
@@ -138,3 +141,15 @@ def test_report_shows_the_confirmatory_tables_verbatim_and_its_figures_first():
                         tuple(f"confirm_{figure}" for figure in FIGURES))
     report = (ROOT / "REPORT.md").read_text()
     assert report.index("## The confirmatory study") < report.index("## Beyond the paper")
+
+
+def test_the_aggregates_are_the_interquartile_means_of_each_familys_success_rates(cells):
+    shown = table("aggregates").set_index(["family", "variant"])
+    for h in load_hypotheses(STUDY):
+        for variant in {v for pair in h.compare for v in pair}:
+            runs = [cells[name][cells[name].variant == variant].groupby("run") for name in h.cells]
+            rates = np.concatenate([[r.success.sum() / len(r) for _, r in by] for by in runs])
+            row = shown.loc[(h.family, variant)]
+            assert row.runs == len(rates) and row.cells == len(h.cells)
+            assert row.iqm == pytest.approx(stats.trim_mean(rates, 0.25), rel=1e-9)
+            assert row.iqm_ci_low <= row.iqm <= row.iqm_ci_high

@@ -22,7 +22,7 @@ class Committed(NamedTuple):
 
 
 STUDIES = {  # by the prefix of its tables and figures
-    "study": Committed("beyond.toml", "study", ("verdicts", "epsilon_horizon", "lambda", "future", "time"),
+    "study": Committed("beyond.toml", "study", ("verdicts", "epsilon_horizon", "lambda", "future"),
                        ("forest", "lambda", "epsilon_horizon", "future", "lunarlander_definitions")),
     "fidelity": Committed("fidelity.toml", "fidelity", ("verdicts",), ("forest", "lunarlander_definitions")),
 }

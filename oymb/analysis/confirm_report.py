@@ -133,3 +133,18 @@ def steps_table(frame: pd.DataFrame, rate: float = 0.9, window: int = 20) -> pd.
     steps = steps_to_rate(frame, rate, window).groupby("variant").steps
     return steps.agg(runs="size", reached=lambda s: int(s.notna().sum()), median="median",
                      mean="mean").reset_index()
+
+
+def learning_table(cells: dict[str, pd.DataFrame], last: int = 50) -> pd.DataFrame:
+    """Per cell and variant, when and how its runs learned: the runs, those that never reached
+    the real goal, the median episode of a run's first real-goal success (over the runs that
+    had one) and the success rate over each run's last ``last`` episodes."""
+    rows = []
+    for name, frame in cells.items():
+        for variant, part in frame.sort_values("episode", kind="stable").groupby("variant", sort=False):
+            runs = part.groupby("run", sort=False)
+            first = runs.apply(lambda r: r.episode[r.success > 0].min(), include_groups=False)
+            rows.append({"cell": name, "variant": variant, "runs": runs.ngroups,
+                         "never": int(first.isna().sum()), "first_success_median": float(first.median()),
+                         f"last{last}_success": float(runs.tail(last).success.mean())})
+    return pd.DataFrame(rows)
