@@ -136,6 +136,9 @@ def build_parser() -> Parser:
     s.add_argument("--address", help="a Ray cluster to join (default: RAY_ADDRESS, else start Ray here)")
     s.add_argument("--chunk-runs", type=positive_int, default=10,
                    help="runs per lockstep job (default 10; an SB3 job is one run)")
+    s.add_argument("--list", action="store_true",
+                   help="print the study's cells, grids expanded and defaults written in, as a study "
+                   "file, and exit (trains nothing)")
     s.add_argument("--set", action="append", metavar="KEY=VALUE", dest="overrides",
                    help="a setting for every cell, replacing the file's (VALUE in TOML syntax, e.g. "
                    "--set timesteps=300): to try a big study file on a small budget; repeatable")
@@ -167,11 +170,14 @@ def main(argv: list[str] | None = None) -> int:
 def study(parser: Parser, args: argparse.Namespace) -> int:
     from oymb.experiments.lock import LockedError
     from oymb.experiments.result_files import ResultError
-    from oymb.experiments.study import StudyError, load_study, parse_overrides, run_study
+    from oymb.experiments.study import StudyError, listing, load_study, parse_overrides, run_study
 
     try:
         overrides = parse_overrides(args.overrides)
-        load_study(args.file, overrides)  # a bad file is refused before anything starts
+        cells = load_study(args.file, overrides)  # a bad file is refused before anything starts
+        if args.list:
+            print(listing(cells), end="")
+            return 0
         run_study(args.file, args.out, address=args.address, chunk_runs=args.chunk_runs,
                   overrides=overrides)
     except (StudyError, LockedError, ResultError) as e:

@@ -19,13 +19,15 @@ rows do not depend on its job, so the retry gives the same rows.
 
 from __future__ import annotations
 
+import copy
 import hashlib
+import itertools
 import json
 import os
 import re
 import time
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
@@ -55,6 +57,8 @@ class Cell:
     name: str
     config: object
     """The cell's whole job, resolved: a ``TrainConfig`` or an ``SB3Config``."""
+    spec: dict = field(default_factory=dict, compare=False, repr=False)
+    """The settings the file gave it (its defaults, its grid's and its own, and any override)."""
 
     @property
     def runner(self) -> str:
@@ -99,16 +103,20 @@ def load_study(path: Path | str, overrides: dict | None = None) -> list[Cell]:
         raise StudyError(f"cannot read study file {path}: {e.strerror}") from None
     except tomllib.TOMLDecodeError as e:
         raise StudyError(f"{path} is not valid TOML: {e}") from None
-    unknown = set(data) - {"cells", "defaults", "hypotheses"}
+    unknown = set(data) - {"cells", "grids", "defaults", "hypotheses"}
     if unknown:
         raise StudyError(f"{path}: unknown top-level key {sorted(unknown)[0]!r}; expected [cells.NAME] "
-                         "tables, an optional [defaults] table and optional [hypotheses.NAME] tables")
+                         "and [grids.NAME] tables, an optional [defaults] table and optional "
+                         "[hypotheses.NAME] tables")
     defaults = data.get("defaults", {})
     if not isinstance(defaults, dict):
         raise StudyError(f"{path}: defaults must be a table of settings")
-    cells = data.get("cells")
-    if not isinstance(cells, dict) or not cells:
-        raise StudyError(f"{path}: no cells; add at least one [cells.NAME] table")
+    cells = data.get("cells", {})
+    if not isinstance(cells, dict):
+        raise StudyError(f"{path}: cells must be [cells.NAME] tables of settings")
+    cells = {**cells, **grid_cells(path, data.get("grids", {}), set(cells))}
+    if not cells:
+        raise StudyError(f"{path}: no cells; add at least one [cells.NAME] or [grids.NAME] table")
     found = []
     for name, spec in cells.items():
         where = f"{path}: cell {name!r}"
@@ -121,12 +129,91 @@ def load_study(path: Path | str, overrides: dict | None = None) -> list[Cell]:
         if runner not in RUNNERS:
             raise StudyError(f"{where}: unknown runner {runner!r}; expected one of {sorted(RUNNERS)}")
         try:
-            config = RUNNERS[runner].from_spec(spec)
+            config = RUNNERS[runner].from_spec(dict(spec))
         except (ValueError, TypeError) as e:
             raise StudyError(f"{where}: {e}") from None
-        found.append(Cell(name, config))
+        found.append(Cell(name, config, {"runner": runner, **spec} if runner != "lockstep" else spec))
     hypotheses(path, data, found)  # checked with the cells: a study file is refused whole
     return found
+
+
+def grid_cells(path: Path, grids: dict, taken: set[str]) -> dict[str, dict]:
+    """The cells of a file's ``[grids.NAME]`` tables. A grid holds the settings its cells share,
+    a ``name`` template and a ``product`` table of KEY = [values]: one cell per combination of
+    the values, in the order the product lists them, named by the template's ``{KEY}`` fields. A
+    dotted KEY (``"env_kwargs.n_bits"``) sets one entry of a table setting and is named by its
+    last part; a value that is a table (``env_kwargs = [{ n_bits = 8, max_steps = 8 }, ...]``)
+    sets several entries together, each named by its own key. Once expanded a grid's cells are
+    ordinary cells."""
+    if not isinstance(grids, dict):
+        raise StudyError(f"{path}: grids must be [grids.NAME] tables")
+    found: dict[str, dict] = {}
+    for grid_name, grid in grids.items():
+        where = f"{path}: grid {grid_name!r}"
+        if not isinstance(grid, dict):
+            raise StudyError(f"{where} must be a table of settings")
+        shared = dict(grid)
+        template, product = shared.pop("name", None), shared.pop("product", None)
+        if not isinstance(template, str):
+            raise StudyError(f"{where}: needs name = a cell-name template, e.g. "
+                             f"\"{grid_name}-{{her_strategy}}\"")
+        if (not isinstance(product, dict) or not product
+                or not all(isinstance(v, list) and v for v in product.values())):
+            raise StudyError(f"{where}: needs a [grids.{grid_name}.product] table of KEY = [values, ...]")
+        for values in itertools.product(*product.values()):
+            spec, fields = copy.deepcopy(shared), {}
+            for key, value in zip(product, values):
+                *tables, leaf = key.split(".")
+                target = spec
+                for table in tables:
+                    target = target.setdefault(table, {})
+                    if not isinstance(target, dict):
+                        raise StudyError(f"{where}: product key {key!r}: {table!r} is not a table")
+                if isinstance(value, dict):  # entries of a table setting, moving together
+                    if not isinstance(target.setdefault(leaf, {}), dict):
+                        raise StudyError(f"{where}: product key {key!r}: the shared {leaf!r} is not a table")
+                    target[leaf] = {**target[leaf], **value}
+                    fields.update(value)
+                else:
+                    target[leaf] = value
+                    fields[leaf] = value
+            try:
+                name = template.format(**fields)
+            except (KeyError, IndexError, ValueError) as e:
+                raise StudyError(f"{where}: name {template!r} cannot be filled from the product's keys "
+                                 f"{sorted(fields)}: {e}") from None
+            if name in found or name in taken:
+                raise StudyError(f"{where}: cell {name!r} is named twice")
+            found[name] = spec
+    return found
+
+
+def toml_value(value) -> str:
+    """``value`` (a study setting: string, number, boolean, array or table) in TOML syntax."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, float):
+        return {"inf": "inf", "-inf": "-inf", "nan": "nan"}.get(repr(value), repr(value))
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{toml_key(k)} = {toml_value(v)}" for k, v in value.items()) + " }"
+    raise TypeError(f"no TOML form for {value!r}")
+
+
+def toml_key(key: str) -> str:
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
+
+
+def listing(cells: list[Cell]) -> str:
+    """The cells as ``[cells.NAME]`` tables of the settings the file gave each: a study file with
+    its grids expanded and its defaults written into every cell (``oymb study FILE --list``)."""
+    return "\n".join(f"[cells.{toml_key(cell.name)}]\n" + "".join(f"{toml_key(k)} = {toml_value(v)}\n"
+                                                       for k, v in cell.spec.items()) for cell in cells)
 
 
 @dataclass(frozen=True)
