@@ -1,8 +1,9 @@
 """Jobs: what ``train`` and a study both mean by a job, whatever runs it.
 
 A job is a config and the *runner* that trains it: ``lockstep`` (a ``TrainConfig``, today's
-trainer, every variant in lockstep) or ``sb3`` (an ``oymb.experiments.sb3_runner.SB3Config``: one
-Stable-Baselines3 run per seed). A config names its runner (``config.runner``; a
+trainer, every variant in lockstep), ``sb3`` (an ``oymb.experiments.sb3_runner.SB3Config``: one
+Stable-Baselines3 run per seed) or ``zoo`` (an ``oymb.experiments.zoo_runner.ZooConfig``: one
+rl-baselines3-zoo run per seed). A config names its runner (``config.runner``; a
 ``TrainConfig`` has none and is ``lockstep``). Its *identity* is its config and its runner's
 code fingerprint: a saved result is reused only when both match. A runner is one small object
 here: how a cell's table becomes its config, the config's part for one variant (an *arm*, with
@@ -132,10 +133,43 @@ class SB3:
         return sources_fingerprint("experiments.sb3_runner", ("stable-baselines3",))
 
 
-RUNNERS = {runner.name: runner for runner in (Lockstep(), SB3())}
+class Zoo(SB3):
+    """One rl-baselines3-zoo run per job, at the zoo's own settings (``oymb.experiments.zoo_runner``)."""
+
+    name = "zoo"
+
+    def from_spec(self, spec: dict):
+        from oymb.experiments import zoo_runner
+
+        return zoo_runner.from_spec(spec)
+
+    def from_dict(self, values: dict):
+        from oymb.experiments import zoo_runner
+
+        return zoo_runner.from_dict(values)
+
+    def label(self, arm) -> str:
+        return "".join(c if c.isalnum() or c in "._-" else "_" for c in f"zoo-{arm.zoo}-{arm.env}")
+
+    def cost(self, config) -> int:
+        return config.runs * (config.timesteps or 20_000) * len(config.variants)
+
+    def steps(self, frame: pd.DataFrame) -> int:
+        return int(frame[frame.phase == "train"].groupby(["variant", "run"]).timesteps.max().sum())
+
+    def train(self, config) -> tuple[pd.DataFrame, int]:
+        from oymb.experiments import zoo_runner
+
+        return zoo_runner.train(config)
+
+    def fingerprint(self) -> str:
+        return sources_fingerprint("experiments.zoo_runner", ("stable-baselines3", "sb3-contrib", "rl_zoo3"))
 
 
-def runner_of(config) -> Lockstep | SB3:
+RUNNERS = {runner.name: runner for runner in (Lockstep(), SB3(), Zoo())}
+
+
+def runner_of(config) -> Lockstep | SB3 | Zoo:
     return RUNNERS[getattr(config, "runner", "lockstep")]
 
 

@@ -1,0 +1,109 @@
+"""rl-baselines3-zoo: a zoo cell is the zoo's own run (the rows of ``python -m rl_zoo3.train`` on
+the same entry and seed), OYMB trains from the zoo's command line with this repository's
+hyperparameter module, and a bad zoo cell is refused with one line."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from oymb.experiments import zoo_runner
+from oymb.experiments.jobs import identity, run_job
+from oymb.experiments.study import StudyError, load_study
+from oymb.integrations.zoo import ENTRIES, entry, packaged, with_oymb
+
+SMALL = {"learning_starts": 100}
+"""A few hundred steps: learning starts inside the budget."""
+STEPS, EVAL_FREQ, EVAL_EPISODES = 300, 150, 2
+
+
+def small_cell(**settings) -> zoo_runner.ZooConfig:
+    return zoo_runner.from_spec({"zoo": "tqc", "env": "FetchReach-v4", "timesteps": STEPS,
+                                 "eval_freq": EVAL_FREQ, "eval_episodes": EVAL_EPISODES, "hyperparams": SMALL,
+                                 **settings})
+
+
+def test_the_entries_are_the_zoos_own_under_todays_ids():
+    tqc = packaged("tqc")
+    assert entry("tqc", "FetchReach-v4") == tqc["FetchReach-v1"]  # unchanged
+    assert ENTRIES["FetchReach-v4"] == "FetchReach-v1"
+    reach = with_oymb("tqc")["FetchReach-v4"]
+    assert reach["replay_buffer_class"].__name__ == "OYMBReplayBuffer"
+    assert {k: v for k, v in reach.items() if k != "replay_buffer_class"} == {
+        k: v for k, v in tqc["FetchReach-v1"].items() if k != "replay_buffer_class"}
+    assert reach["normalize"] is True and reach["n_timesteps"] == 20000
+
+
+def test_a_zoo_cell_gives_the_rows_of_the_zoos_command_line_with_oymb(tmp_path):
+    """The OYMB arm through the runner, and ``python -m rl_zoo3.train`` with this repository's
+    hyperparameter module and the same seed: the same training returns and evaluations."""
+    config = small_cell(variants=["oymb"], seed=3)
+    rows, steps = zoo_runner.train(config)
+    assert steps == STEPS
+    command = [sys.executable, "-m", "rl_zoo3.train", "--algo", "tqc", "--env", "FetchReach-v4",
+               "--gym-packages", "gymnasium_robotics", "-conf", "oymb.integrations.zoo.tqc",
+               "-n", str(STEPS), "--seed", "3", "--num-threads", "1", "--eval-freq", str(EVAL_FREQ),
+               "--eval-episodes", str(EVAL_EPISODES), "--device", "cpu", "-f", str(tmp_path / "logs"),
+               "-params", "learning_starts:100",
+               "replay_buffer_kwargs:dict(goal_selection_strategy='future', n_sampled_goal=4, lam=0.25)"]
+    done = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=600,
+                          env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert done.returncode == 0, done.stderr[-2000:]
+    (run,) = (tmp_path / "logs" / "tqc").iterdir()
+    saved = yaml.unsafe_load((run / "FetchReach-v4" / "config.yml").read_text())  # the zoo's own record
+    assert dict(saved)["replay_buffer_class"].__name__ == "OYMBReplayBuffer"
+    monitor = pd.read_csv(run / "0.monitor.csv", skiprows=1)
+    trained = rows[rows.phase == "train"]
+    assert list(trained["return"]) == list(monitor.r)
+    evaluated = rows[rows.phase == "eval"]
+    zoo = np.load(run / "evaluations.npz")
+    assert list(evaluated.timesteps) == list(zoo["timesteps"]) == [EVAL_FREQ, 2 * EVAL_FREQ]
+    np.testing.assert_array_equal(evaluated.eval_return, zoo["results"].mean(axis=1))
+    np.testing.assert_array_equal(evaluated.eval_success, zoo["successes"].mean(axis=1))
+    drawn = trained.batch_real + trained.batch_relabelled + trained.batch_rest
+    assert drawn.iloc[-1] == 256  # the entry's batch
+
+
+def test_a_zoo_job_runs_as_a_study_job_and_records_its_identity():
+    config = small_cell(variants=["her"], runs=1)
+    result = run_job(config.to_dict())
+    frame = pd.read_csv(__import__("io").BytesIO(result["csv"]))
+    assert set(frame.phase) == {"train", "eval"} and set(frame.variant) == {"her"}
+    assert frame[frame.phase == "train"].timesteps.max() == STEPS
+    assert json.loads(json.dumps(result["code_fingerprint"])) == identity(config)["code_fingerprint"]
+
+
+BAD_ZOO_CELLS = [
+    ('zoo = "ppo"\nenv = "FetchReach-v4"\n', "rl_zoo3 has no ppo entry for 'FetchReach-v4'"),
+    ('zoo = "tqc"\nenv = "FetchReach-v9"\n', "rl_zoo3 has no tqc entry for 'FetchReach-v9'"),
+    ('zoo = "tq"\nenv = "FetchReach-v4"\n', "zoo must be one of rl_zoo3's algorithms"),
+    ('zoo = "tqc"\nenv = "FetchReach-v4"\nhyperparams = { learning_rat = 0.1 }\n',
+     "the zoo's tqc takes no key 'learning_rat'"),
+    ('zoo = "tqc"\nenv = "FetchReach-v4"\nhyperparams = { seed = 3 }\n', "(the runner sets it)"),
+    ('zoo = "tqc"\nenv = "FetchReach-v4"\nalgo = "SAC"\n', "unknown key 'algo'"),
+    ('zoo = "tqc"\nenv = "FetchReach-v4"\nvariants = ["per"]\n', "variants must be a non-empty list"),
+    ('zoo = "tqc"\n', "no env"),
+]
+
+
+@pytest.mark.parametrize("text,message", BAD_ZOO_CELLS, ids=[m for _, m in BAD_ZOO_CELLS])
+def test_a_bad_zoo_cell_is_one_line(tmp_path, text, message):
+    path = tmp_path / "study.toml"
+    path.write_text(f'[cells.a]\nrunner = "zoo"\n{text}')
+    with pytest.raises(StudyError) as caught:
+        load_study(path)
+    assert message in str(caught.value) and "\n" not in str(caught.value)
+
+
+def test_a_bad_zoo_cell_is_exit_2_before_anything_starts(tmp_path):
+    path = tmp_path / "study.toml"
+    path.write_text('[cells.a]\nrunner = "zoo"\n' + BAD_ZOO_CELLS[0][0])
+    done = subprocess.run([sys.executable, "-m", "oymb", "study", str(path), "--out", str(tmp_path / "out")],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1 and "no ppo entry" in done.stderr
+    assert not (tmp_path / "out").exists()
