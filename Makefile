@@ -24,7 +24,7 @@ SMOKE_SB3_AFTER ?= build/smoke/study/.done
 SB3_SOURCES := oymb/integrations/sb3.py oymb/core/schedules.py oymb/core/checks.py \
 	oymb/experiments/sb3_runner.py
 
-.PHONY: setup test lint pytest smoke reproduce study confirm fidelity bench clean-smoke
+.PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo bench clean-smoke
 .DELETE_ON_ERROR:
 
 # torch through pip, which reads this machine's pip settings (here a CPU build on disk, where uv
@@ -181,6 +181,17 @@ $(eval $(call job,data,fidelity,notebooks/study.ipynb,studies/fidelity.toml oymb
 	oymb/experiments/study.py $(ANALYSIS_SOURCES) \
 	$(sort $(wildcard data/fidelity/*/*.csv.gz data/fidelity/*/*.json)),$(FIDELITY_WRITES),\
 	-p root data -p study studies/fidelity.toml -p out data/fidelity -p prefix fidelity))
+
+# exploratory: rl-baselines3-zoo reproduced before comparing (studies/zoo.toml; REPORT.md, "rl-baselines3-zoo")
+zoo: | $(STAMP)
+	$(PY) -m oymb study studies/zoo.toml --out data/zoo $(STUDY_ARGS)
+	$(MAKE) data/notebooks/zoo.ipynb
+
+ZOO_WRITES := figures/zoo_evaluations.png $(foreach t,runs summary,tables/zoo_$(t).csv tables/zoo_$(t).md)
+$(eval $(call job,data,zoo,notebooks/zoo.ipynb,studies/zoo.toml oymb/analysis/zoo_report.py \
+	oymb/analysis/study_report.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
+	$(sort $(wildcard data/zoo/*/*.csv.gz data/zoo/*/*.json)),$(ZOO_WRITES),\
+	-p root data -p study studies/zoo.toml -p out data/zoo))
 
 # the study's notebook is a job like the others: it reruns only when a cell, the study file or
 # the analysis code changed (a fresh clone renders nothing)

@@ -1,0 +1,67 @@
+"""The zoo cells' tables (REPORT.md, "rl-baselines3-zoo"): greedy evaluation against steps, and
+each run beside the zoo's own benchmark.
+
+A zoo cell's rows hold its training episodes (``phase == "train"``) and the zoo's evaluations
+(``phase == "eval"``: the share of the evaluation's greedy episodes that succeeded and their mean
+return, every ``eval_freq`` steps).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+BENCHMARK = {("tqc", "FetchReach-v4"): (-1.659, 0.873)}
+"""rl-baselines3-zoo's ``benchmark.md`` (one trained agent per row, evaluated on 3,000 episodes):
+mean and standard deviation of its episode reward, for the entry each id maps to
+(``FetchReach-v1``). The zoo has no SAC FetchReach row."""
+RATE = 0.9
+"""The evaluation success rate a run must reach."""
+
+
+def evaluations(frame: pd.DataFrame) -> pd.DataFrame:
+    return frame[frame.phase == "eval"].sort_values(["variant", "run", "timesteps"], kind="stable")
+
+
+def runs_table(cells: dict[str, pd.DataFrame], study: list, rate: float = RATE) -> pd.DataFrame:
+    """One row per cell, variant and run: the steps of its first evaluation whose success rate
+    reached ``rate`` (NaN: none within the budget), its last evaluation's success rate and mean
+    return, its training successes, and whether the last return lies within one standard
+    deviation of the zoo's benchmark (NaN where the zoo has none). ``study`` is the cells as
+    ``oymb.experiments.study.load_study`` reads them."""
+    configs = {cell.name: cell.config for cell in study}
+    rows = []
+    for name, frame in cells.items():
+        benchmark = BENCHMARK.get((configs[name].zoo, configs[name].env))
+        trained = frame[frame.phase == "train"]
+        for (variant, run), part in evaluations(frame).groupby(["variant", "run"], sort=False):
+            reached = part.timesteps[part.eval_success >= rate]
+            last = part.iloc[-1]
+            mine = trained[(trained.variant == variant) & (trained.run == run)]
+            within = (np.nan if benchmark is None else
+                      float(abs(last.eval_return - benchmark[0]) <= benchmark[1]))
+            rows.append({"cell": name, "variant": variant, "run": int(run), "seed": int(last.seed),
+                         f"steps_to_{rate * 100:g}pct": float(reached.iloc[0]) if len(reached) else np.nan,
+                         "final_eval_success": float(last.eval_success),
+                         "final_eval_return": float(last.eval_return),
+                         "train_successes": int(mine.success.sum()),
+                         "within_benchmark": within})
+    return pd.DataFrame(rows)
+
+
+def summary_table(runs: pd.DataFrame, study: list, rate: float = RATE) -> pd.DataFrame:
+    """Per cell and variant: runs, how many reached ``rate`` within the budget, the median steps
+    of those that did, the mean final evaluation return over runs and the zoo's benchmark."""
+    configs = {cell.name: cell.config for cell in study}
+    steps = f"steps_to_{rate * 100:g}pct"
+    rows = []
+    for (name, variant), part in runs.groupby(["cell", "variant"], sort=False):
+        config = configs[name]
+        benchmark = BENCHMARK.get((config.zoo, config.env), (np.nan, np.nan))
+        rows.append({"cell": name, "zoo": config.zoo, "variant": variant, "runs": len(part),
+                     f"reached_{rate * 100:g}pct": int(part[steps].notna().sum()),
+                     f"median_{steps}": float(part[steps].median()),
+                     "final_eval_success": float(part.final_eval_success.mean()),
+                     "final_eval_return": float(part.final_eval_return.mean()),
+                     "benchmark_return": benchmark[0], "benchmark_sd": benchmark[1]})
+    return pd.DataFrame(rows)
