@@ -187,7 +187,7 @@ zoo: | $(STAMP)
 	$(PY) -m oymb study studies/zoo.toml --out data/zoo $(STUDY_ARGS)
 	$(MAKE) data/notebooks/zoo.ipynb
 
-ZOO_WRITES := figures/zoo_evaluations.png $(foreach t,runs summary,tables/zoo_$(t).csv tables/zoo_$(t).md)
+ZOO_WRITES := figures/zoo_evaluations.png $(foreach t,runs summary comparison,tables/zoo_$(t).csv tables/zoo_$(t).md)
 $(eval $(call job,data,zoo,notebooks/zoo.ipynb,studies/zoo.toml oymb/analysis/zoo_report.py \
 	oymb/analysis/study_report.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
 	$(sort $(wildcard data/zoo/*/*.csv.gz data/zoo/*/*.json)),$(ZOO_WRITES),\

@@ -65,3 +65,32 @@ def summary_table(runs: pd.DataFrame, study: list, rate: float = RATE) -> pd.Dat
                      "final_eval_return": float(part.final_eval_return.mean()),
                      "benchmark_return": benchmark[0], "benchmark_sd": benchmark[1]})
     return pd.DataFrame(rows)
+
+
+def comparison_table(runs: pd.DataFrame, baseline: str = "her", rate: float = RATE) -> pd.DataFrame:
+    """Each cell holding OYMB and HER on the same seeds: OYMB against HER by training successes
+    within the budget (the ratio with its paired BCa interval, the paired permutation test and
+    the probability of improvement; one family, judged as "helps" claims by the one decision
+    rule), beside each variant's runs reaching ``rate`` and their median steps to it."""
+    from oymb.analysis.paper import HELPS
+    from oymb.analysis.report import comparison_row, judged
+
+    steps = f"steps_to_{rate * 100:g}pct"
+    rows, reached = [], []
+    for name, part in runs.groupby("cell", sort=False):
+        by = part.pivot(index="run", columns="variant", values="train_successes")
+        for variant in [v for v in by.columns if v != baseline]:
+            if baseline not in by:
+                continue
+            both = by[[variant, baseline]].dropna()
+            rows.append({"cell": name, **comparison_row(both[variant].to_numpy(float),
+                                                        both[baseline].to_numpy(float), HELPS, variant,
+                                                        baseline, "zoo")})
+            times = part.pivot(index="run", columns="variant", values=steps)
+            reached.append({f"{v}_reached_{rate * 100:g}pct": int(times[v].notna().sum())
+                            for v in (baseline, variant)} |
+                           {f"{v}_median_{steps}": float(times[v].median()) for v in (baseline, variant)})
+    if not rows:
+        return pd.DataFrame()
+    table = judged(rows).drop(columns=["claim", "claim_verdict", "runs_to_settle"])
+    return pd.concat([table, pd.DataFrame(reached)], axis=1)
