@@ -44,12 +44,12 @@ def one_thread(train):
 
 
 def in_this_process(cell: Cell) -> pd.DataFrame:
-    """The cell's rows trained here, in one process: one lockstep job, or every SB3 run."""
+    """The cell's rows trained here, in one process: one lockstep job, or every SB3 or zoo run."""
     if cell.runner == "lockstep":
         return one_process(cell.config)
-    from oymb.experiments import sb3_runner
+    from oymb.experiments.jobs import runner_of
 
-    frames = [one_thread(lambda arm=arm: sb3_runner.train(arm)[0]) for arm in cell.arms]
+    frames = [one_thread(lambda arm=arm: runner_of(arm).train(arm)[0]) for arm in cell.arms]
     return pd.concat(frames).sort_values(["variant", "run", "episode"], kind="stable").reset_index(drop=True)
 
 

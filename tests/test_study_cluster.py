@@ -1,6 +1,6 @@
 """A study on a two-node Ray cluster (ray.cluster_utils.Cluster, loopback only): the worker node
-removed partway into a job, the study finishes with the rows of one process, for a lockstep and
-an SB3 job."""
+removed partway into a job, the study finishes with the rows of one process, for a lockstep, an
+SB3 and an rl-baselines3-zoo job."""
 
 import os
 import threading
@@ -16,6 +16,8 @@ CLUSTER_STUDIES = {
     "lockstep": '[cells.lander]\ntask = "lunarlander"\nruns = 2\nepisodes = 12\n',
     "sb3": SB3_CELL.replace("cells.s", "cells.lander") + 'n_envs = 2\nruns = 1\ntimesteps = 1500\n'
            'algo_kwargs = { learning_starts = 50, batch_size = 16, buffer_size = 2000 }\n',
+    "zoo": '[cells.lander]\nrunner = "zoo"\nzoo = "tqc"\nenv = "FetchReach-v4"\nvariants = ["her"]\n'
+           'timesteps = 300\neval_freq = 150\neval_episodes = 2\nhyperparams = { learning_starts = 100 }\n',
 }
 
 

@@ -2,7 +2,6 @@
 the same entry and seed), OYMB trains from the zoo's command line with this repository's
 hyperparameter module, and a bad zoo cell is refused with one line."""
 
-import json
 import os
 import subprocess
 import sys
@@ -13,7 +12,6 @@ import pytest
 import yaml
 
 from oymb.experiments import zoo_runner
-from oymb.experiments.jobs import identity, run_job
 from oymb.experiments.study import StudyError, load_study
 from oymb.integrations.zoo import ENTRIES, entry, packaged, with_oymb
 
@@ -67,15 +65,6 @@ def test_a_zoo_cell_gives_the_rows_of_the_zoos_command_line_with_oymb(tmp_path):
     np.testing.assert_array_equal(evaluated.eval_success, zoo["successes"].mean(axis=1))
     drawn = trained.batch_real + trained.batch_relabelled + trained.batch_rest
     assert drawn.iloc[-1] == 256  # the entry's batch
-
-
-def test_a_zoo_job_runs_as_a_study_job_and_records_its_identity():
-    config = small_cell(variants=["her"], runs=1)
-    result = run_job(config.to_dict())
-    frame = pd.read_csv(__import__("io").BytesIO(result["csv"]))
-    assert set(frame.phase) == {"train", "eval"} and set(frame.variant) == {"her"}
-    assert frame[frame.phase == "train"].timesteps.max() == STEPS
-    assert json.loads(json.dumps(result["code_fingerprint"])) == identity(config)["code_fingerprint"]
 
 
 BAD_ZOO_CELLS = [
