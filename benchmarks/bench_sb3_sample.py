@@ -1,13 +1,14 @@
-"""Time of one ``sample()`` of Stable-Baselines3's HerReplayBuffer and of OYMBReplayBuffer on
-filled buffers of 100k and 1M slots.
+"""Time of one ``sample()`` of Stable-Baselines3's HerReplayBuffer and of OYMBReplayBuffer, on
+buffers of 100k and 1M slots, full and (1M) holding only 20,000 transitions.
 
 Both buffers hold the same transitions: 16-bit BitFlipping episodes of 16 steps ("future"
 goals, 4 sampled goals), one in ten ending at its goal, added one by one through
 ``OYMBReplayBuffer.add`` (so its pools are the ones training keeps); the HerReplayBuffer is
 handed the same arrays. Batches of 256, lambda 0.25, on the CPU with one torch thread. Timed
 blocks of the two alternate and the ratio is the median of the per-block ratios: this
-machine's speed drifts by tens of percent within minutes. Goal: OYMB within 1.3x of
-HerReplayBuffer at 1M slots. Takes about a minute.
+machine's speed drifts by tens of percent within minutes. The fill matters: HerReplayBuffer
+finds its stored episodes by scanning every slot, OYMBReplayBuffer keeps its pools as episodes end.
+Goal: OYMB within 1.3x of HerReplayBuffer at 1M slots, full and nearly empty. Takes about a minute.
 Run: python benchmarks/bench_sb3_sample.py  (--help for the sizes and the block counts)
 """
 
@@ -31,14 +32,15 @@ BATCH = 256
 GOAL = 1.3
 
 
-def filled(size: int, seed: int = 0) -> tuple[HerReplayBuffer, OYMBReplayBuffer]:
-    """A HerReplayBuffer and an OYMBReplayBuffer of ``size`` slots holding the same episodes."""
+def filled(size: int, stored: int | None = None, seed: int = 0) -> tuple[HerReplayBuffer, OYMBReplayBuffer]:
+    """A HerReplayBuffer and an OYMBReplayBuffer of ``size`` slots holding the same ``stored``
+    transitions (default: every slot)."""
     env = DummyVecEnv([lambda: BitFlippingEnv(n_bits=N_BITS, max_steps=N_BITS)])
     oymb = OYMBReplayBuffer(size, env.observation_space, env.action_space, env, device="cpu", lam=0.25,
                             goal_selection_strategy="future", n_sampled_goal=4)
     rng = np.random.default_rng(seed)
     goal = np.ones((1, N_BITS), np.int8)
-    for _ in range(size // N_BITS):
+    for _ in range((size if stored is None else stored) // N_BITS):
         states = np.empty((N_BITS + 1, N_BITS), np.int8)
         states[0] = rng.integers(0, 2, N_BITS)
         flips = rng.integers(0, N_BITS, N_BITS)
@@ -71,35 +73,39 @@ def per_sample(buffer: HerReplayBuffer, samples: int) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[100_000, 1_000_000])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[100_000, 1_000_000, 1_000_000],
+                        help="slots of each buffer")
+    parser.add_argument("--stored", type=int, nargs="+", default=[0, 20_000, 0],
+                        help="transitions each holds (0: full)")
     parser.add_argument("--blocks", type=int, default=7, help="alternating timed blocks per buffer")
     parser.add_argument("--samples", type=int, default=40, help="sample() calls per block")
     args = parser.parse_args()
     torch.set_num_threads(1)
     ratio_at = {}
-    for size in args.sizes:
+    for size, stored in zip(args.sizes, args.stored):
         started = time.perf_counter()
-        her, oymb = filled(size)
+        her, oymb = filled(size, stored or None)
         real, relabelled = oymb.pool_sizes()
-        print(f"{size:>9,} slots: filled in {time.perf_counter() - started:.0f} s "
+        name = f"{size:,} slots, {stored or size:,} stored"
+        print(f"{name}: filled in {time.perf_counter() - started:.0f} s "
               f"({real:,} real successes, {relabelled:,} relabelled successes)", flush=True)
         per_sample(her, 5), per_sample(oymb, 5)  # warm up
         times = {"her": [], "oymb": []}
         for _ in range(args.blocks):
             times["her"].append(per_sample(her, args.samples))
             times["oymb"].append(per_sample(oymb, args.samples))
-        ratio_at[size] = float(np.median(np.array(times["oymb"]) / np.array(times["her"])))
-        print(f"{size:>9,} slots: sample({BATCH}) HerReplayBuffer {np.median(times['her']) * 1e3:.2f} ms, "
+        ratio_at[name] = float(np.median(np.array(times["oymb"]) / np.array(times["her"])))
+        print(f"{name}: sample({BATCH}) HerReplayBuffer {np.median(times['her']) * 1e3:.2f} ms, "
               f"OYMBReplayBuffer {np.median(times['oymb']) * 1e3:.2f} ms "
               f"(composition {oymb.last_composition.real}/{oymb.last_composition.relabelled}/"
               f"{oymb.last_composition.rest})", flush=True)
-        print(f"{size:>9,} slots: ratio OYMB/HER {ratio_at[size]:.2f} "
+        print(f"{name}: ratio OYMB/HER {ratio_at[name]:.2f} "
               f"(median of {args.blocks} paired blocks)", flush=True)
         del her, oymb
-    largest = max(ratio_at)
-    verdict = "met" if ratio_at[largest] <= GOAL else "NOT met"
-    print(f"goal OYMB within {GOAL}x of HerReplayBuffer at {largest:,} slots: {verdict} "
-          f"({ratio_at[largest]:.2f}x)")
+    largest = [name for name in ratio_at if name.startswith(f"{max(args.sizes):,} slots")]
+    verdict = "met" if all(ratio_at[name] <= GOAL for name in largest) else "NOT met"
+    print(f"goal OYMB within {GOAL}x of HerReplayBuffer at {max(args.sizes):,} slots at every fill: "
+          f"{verdict} ({', '.join(f'{ratio_at[name]:.2f}x' for name in largest)})")
 
 
 if __name__ == "__main__":
