@@ -5,6 +5,7 @@ hyperparameter module, and a bad zoo cell is refused with one line."""
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -15,6 +16,7 @@ from oymb.experiments import zoo_runner
 from oymb.experiments.study import StudyError, load_study
 from oymb.integrations.zoo import ENTRIES, entry, packaged, with_oymb
 
+ROOT = Path(__file__).resolve().parents[1]
 SMALL = {"learning_starts": 100}
 """A few hundred steps: learning starts inside the budget."""
 STEPS, EVAL_FREQ, EVAL_EPISODES = 300, 150, 2
@@ -96,3 +98,11 @@ def test_a_bad_zoo_cell_is_exit_2_before_anything_starts(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and "no ppo entry" in done.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_the_cluster_file_reads_as_the_zoos_three_harder_fetch_tasks():
+    cells = load_study(ROOT / "studies" / "zoo-cluster.toml")
+    assert [c.name for c in cells] == ["Z-FetchPush-v4", "Z-FetchPickAndPlace-v4", "Z-FetchSlide-v4"]
+    for cell in cells:  # the entries' own budgets (timesteps 0) at batch 2048
+        assert cell.config.timesteps == 0 and entry("tqc", cell.config.env)["batch_size"] == 2048
+    assert [entry("tqc", c.config.env)["n_timesteps"] for c in cells] == [1e6, 1e6, 3e6]
