@@ -2,6 +2,8 @@
 cells (the same configs, arms and jobs as written out by hand), ``oymb study FILE --list``
 prints them as a study file, and a bad grid is refused with one line."""
 
+import tomllib
+
 import pytest
 from study_helpers import ROOT, study_file
 
@@ -73,6 +75,22 @@ def test_grid_cells_take_defaults_and_overrides_and_sit_beside_cells(tmp_path):
                                        "B-robo-hard-0.5"]
     assert {c.config.episodes for c in cells} == {3} and {c.config.runs for c in cells} == {1}
     assert [c.config.lam for c in cells[1:]] == [0.05, 0.5, 0.05, 0.5]
+
+
+def test_a_dotted_key_sets_one_entry_of_a_table_the_defaults_hold(tmp_path):
+    text = ('[defaults]\nrunner = "sb3"\nalgo = "DQN"\nenv = "BitFlippingEnv"\ntimesteps = 100\n'
+            'env_kwargs = { continuous = false, max_steps = 4 }\n'
+            '[grids.g]\nname = "g-{n_bits}"\n[grids.g.product]\n"env_kwargs.n_bits" = [4]\n')
+    (cell,) = load_study(study_file(tmp_path, text))
+    assert cell.config.env_kwargs == {"continuous": False, "max_steps": 4, "n_bits": 4}
+
+
+def test_a_listing_keeps_any_string_as_it_was(tmp_path):
+    text = '[cells."odd.name"]\ntask = "robo-easy"\n'
+    (cell,) = load_study(study_file(tmp_path, text))
+    spec = {"task": "robo-easy", "note": 'quote " and é😀 and \x7f'}
+    listed = listing([type(cell)(cell.name, cell.config, spec)])
+    assert tomllib.loads(listed)["cells"]["odd.name"] == spec
 
 
 def test_the_listing_is_a_study_file_of_the_same_cells(tmp_path):

@@ -71,7 +71,7 @@ def test_a_zoo_cell_gives_the_rows_of_the_zoos_command_line_with_oymb(tmp_path):
 
 BAD_ZOO_CELLS = [
     ('zoo = "ppo"\nenv = "FetchReach-v4"\n', "rl_zoo3 has no ppo entry for 'FetchReach-v4'"),
-    ('zoo = "tqc"\nenv = "FetchReach-v9"\n', "rl_zoo3 has no tqc entry for 'FetchReach-v9'"),
+    ('zoo = "sac"\nenv = "FetchPush-v4"\n', "rl_zoo3 has no sac entry for 'FetchPush-v4'"),
     ('zoo = "tq"\nenv = "FetchReach-v4"\n', "zoo must be one of rl_zoo3's algorithms"),
     ('zoo = "tqc"\nenv = "FetchReach-v4"\nhyperparams = { learning_rat = 0.1 }\n',
      "the zoo's tqc takes no key 'learning_rat'"),
@@ -79,6 +79,18 @@ BAD_ZOO_CELLS = [
     ('zoo = "tqc"\nenv = "FetchReach-v4"\nalgo = "SAC"\n', "unknown key 'algo'"),
     ('zoo = "tqc"\nenv = "FetchReach-v4"\nvariants = ["per"]\n', "variants must be a non-empty list"),
     ('zoo = "tqc"\n', "no env"),
+    ('zoo = "tqc"\nenv = "FetchReach-v1"\n', "env must be one of the ids"),
+    ('zoo = "tqc"\nenv = "FetchReach-v9"\n', "env must be one of the ids"),
+    ('zoo = "tqc"\nenv = "FetchReach-v4"\nhyperparams = { replay_buffer_kwargs = "dict(lam=0.9)" }\n',
+     "replay_buffer_kwargs may not set lam; set it on the cell"),
+    ('zoo = "tqc"\nenv = "FetchReach-v4"\nhyperparams = { n_timesteps = 500 }\n', "set timesteps instead"),
+    ('zoo = "tqc"\nenv = "FetchReach-v4"\nhyperparams = { env_kwargs = { reward_type = "dense" } }\n',
+     "env_kwargs is not accepted"),
+    ('zoo = "tqc"\nenv = "FetchReach-v4"\nhyperparams = { policy_kwargs = "dict(net_arch=[64" }\n',
+     "is not a Python expression the zoo can evaluate"),
+    ('zoo = "tqc"\nenv = "FetchReach-v4"\nreal_split = "x"\n', "real_split must be one of"),
+    ('zoo = "tqc"\nenv = "FetchReach-v4"\nlam_limit = 5.0\n', "OYMB's schedule: lam_limit"),
+    ('zoo = "tqc"\nenv = "FetchReach-v4"\ndelta = nan\n', "delta"),
 ]
 
 

@@ -24,6 +24,8 @@ TAUS = np.linspace(0.0, 1.0, 201)
 
 def run_scores(frame: pd.DataFrame) -> pd.DataFrame:
     """One row per variant and run of a cell: its successes, episodes and score (their ratio)."""
+    if "phase" in frame:  # a zoo cell: its training episodes, not its evaluations
+        frame = frame[frame.phase == "train"]
     ordered = frame.sort_values("episode", kind="stable").groupby(["variant", "run"], sort=False)
     runs = ordered.agg(successes=("cumulative_successes", "last"), episodes=("episode", "size")).reset_index()
     runs["score"] = runs.successes / runs.episodes
@@ -54,7 +56,14 @@ def stratified_iqm(samples: list[np.ndarray], seed: int = 0) -> tuple[float, flo
     point = float(_iqm(*samples))
     if sum(len(s) for s in samples) < 2 or all(np.ptp(s) == 0 for s in samples):
         return point, point, point
-    result = stats.bootstrap(samples, _iqm, paired=False, vectorized=True, method="percentile",
+    varied = [s for s in samples if len(s) > 1]
+    fixed = np.concatenate([s for s in samples if len(s) == 1] or [np.empty(0)])
+
+    def resampled(*cells, axis=-1):  # a cell of one run resamples to itself
+        shape = cells[0].shape[:-1] + fixed.shape
+        return _iqm(*cells, np.broadcast_to(fixed, shape), axis=axis)
+
+    result = stats.bootstrap(varied, resampled, paired=False, vectorized=True, method="percentile",
                              n_resamples=RESAMPLES, confidence_level=0.95, random_state=seed)
     low, high = result.confidence_interval
     return point, float(low), float(high)

@@ -137,11 +137,45 @@ class Zoo(SB3):
     """One rl-baselines3-zoo run per job, at the zoo's own settings (``oymb.experiments.zoo_runner``)."""
 
     name = "zoo"
+    EVALUATED = ("policy_kwargs", "replay_buffer_kwargs", "normalize", "monitor_kwargs")
+    """Entry keys whose string values the zoo evaluates as Python."""
+    REFUSED = {"n_timesteps": "set timesteps instead",
+               "env_kwargs": "the zoo's evaluation env would not receive them"}
 
     def from_spec(self, spec: dict):
+        """A zoo cell's config, refusing (one line) what the zoo would take but the run would not
+        show: OYMB's settings inside the buffer's arguments (they would override the cell's and its
+        identity), keys that duplicate the cell's, values the zoo cannot evaluate, an env id
+        outside ``oymb.integrations.zoo.ENTRIES`` and OYMB settings ``OYMBReplayBuffer`` refuses."""
         from oymb.experiments import zoo_runner
+        from oymb.integrations.zoo import ENTRIES
 
-        return zoo_runner.from_spec(spec)
+        if "env" in spec and spec["env"] not in ENTRIES:
+            raise ValueError(f"env must be one of the ids the zoo's goal entries are mapped to, "
+                             f"{sorted(ENTRIES)}; got {spec['env']!r}")
+        hyperparams = spec.get("hyperparams", {})
+        for key, value in hyperparams.items() if isinstance(hyperparams, dict) else ():
+            if key in self.REFUSED:
+                raise ValueError(f"hyperparams: {key} is not accepted ({self.REFUSED[key]})")
+            if key in self.EVALUATED and isinstance(value, str):
+                _ = evaluated_keywords(key, value)
+        named = evaluated_keywords("replay_buffer_kwargs", hyperparams.get("replay_buffer_kwargs", {})) \
+            if isinstance(hyperparams, dict) else set()
+        inside = sorted(named & set(zoo_runner.OYMB_SETTINGS))
+        if inside:
+            raise ValueError(f"hyperparams: replay_buffer_kwargs may not set {inside[0]}; set it on the cell")
+        config = zoo_runner.from_spec(spec)
+        from oymb.core.schedules import MultiplicativeSchedule
+        from oymb.integrations.sb3 import REAL_SPLITS
+
+        if config.real_split not in REAL_SPLITS:
+            raise ValueError(f"real_split must be one of {REAL_SPLITS}, got {config.real_split!r}")
+        try:
+            MultiplicativeSchedule(config.lam, config.delta,
+                                   config.lam if config.lam_limit is None else config.lam_limit)
+        except (ValueError, TypeError) as e:
+            raise ValueError(f"OYMB's schedule: {e}") from None
+        return config
 
     def from_dict(self, values: dict):
         from oymb.experiments import zoo_runner
@@ -152,7 +186,11 @@ class Zoo(SB3):
         return "".join(c if c.isalnum() or c in "._-" else "_" for c in f"zoo-{arm.zoo}-{arm.env}")
 
     def cost(self, config) -> int:
-        return config.runs * (config.timesteps or 20_000) * len(config.variants)
+        """Steps: the cell's, or its entry's ``n_timesteps``."""
+        from oymb.integrations.zoo import entry
+
+        steps = config.timesteps or int(entry(config.zoo, config.env)["n_timesteps"])
+        return config.runs * steps * len(config.variants)
 
     def steps(self, frame: pd.DataFrame) -> int:
         return int(frame[frame.phase == "train"].groupby(["variant", "run"]).timesteps.max().sum())
@@ -164,6 +202,25 @@ class Zoo(SB3):
 
     def fingerprint(self) -> str:
         return sources_fingerprint("experiments.zoo_runner", ("stable-baselines3", "sb3-contrib", "rl_zoo3"))
+
+
+def evaluated_keywords(key: str, value) -> set[str]:
+    """The keyword names of a ``dict(...)`` the zoo would evaluate (or of a table), read without
+    evaluating it; ``ValueError`` in one line for a string that is not such a call."""
+    if isinstance(value, dict):
+        return set(value)
+    if not isinstance(value, str):
+        return set()
+    import ast
+
+    try:
+        call = ast.parse(value.strip(), mode="eval").body
+    except SyntaxError:
+        raise ValueError(f"hyperparams: {key} {value!r} is not a Python expression the zoo can "
+                         "evaluate") from None
+    if isinstance(call, ast.Call) and isinstance(call.func, ast.Name) and call.func.id == "dict":
+        return {k.arg for k in call.keywords if k.arg}
+    return set()
 
 
 RUNNERS = {runner.name: runner for runner in (Lockstep(), SB3(), Zoo())}

@@ -114,7 +114,7 @@ def load_study(path: Path | str, overrides: dict | None = None) -> list[Cell]:
     cells = data.get("cells", {})
     if not isinstance(cells, dict):
         raise StudyError(f"{path}: cells must be [cells.NAME] tables of settings")
-    cells = {**cells, **grid_cells(path, data.get("grids", {}), set(cells))}
+    cells = {**cells, **grid_cells(path, data.get("grids", {}), set(cells), defaults)}
     if not cells:
         raise StudyError(f"{path}: no cells; add at least one [cells.NAME] or [grids.NAME] table")
     found = []
@@ -137,14 +137,15 @@ def load_study(path: Path | str, overrides: dict | None = None) -> list[Cell]:
     return found
 
 
-def grid_cells(path: Path, grids: dict, taken: set[str]) -> dict[str, dict]:
+def grid_cells(path: Path, grids: dict, taken: set[str], defaults: dict | None = None) -> dict[str, dict]:
     """The cells of a file's ``[grids.NAME]`` tables. A grid holds the settings its cells share,
     a ``name`` template and a ``product`` table of KEY = [values]: one cell per combination of
     the values, in the order the product lists them, named by the template's ``{KEY}`` fields. A
     dotted KEY (``"env_kwargs.n_bits"``) sets one entry of a table setting and is named by its
     last part; a value that is a table (``env_kwargs = [{ n_bits = 8, max_steps = 8 }, ...]``)
     sets several entries together, each named by its own key. Once expanded a grid's cells are
-    ordinary cells."""
+    ordinary cells. A grid's settings start from ``defaults`` (the file's ``[defaults]``), so a
+    dotted KEY sets one entry of a table the defaults hold."""
     if not isinstance(grids, dict):
         raise StudyError(f"{path}: grids must be [grids.NAME] tables")
     found: dict[str, dict] = {}
@@ -161,7 +162,7 @@ def grid_cells(path: Path, grids: dict, taken: set[str]) -> dict[str, dict]:
                 or not all(isinstance(v, list) and v for v in product.values())):
             raise StudyError(f"{where}: needs a [grids.{grid_name}.product] table of KEY = [values, ...]")
         for values in itertools.product(*product.values()):
-            spec, fields = copy.deepcopy(shared), {}
+            spec, fields = copy.deepcopy({**(defaults or {}), **shared}), {}
             for key, value in zip(product, values):
                 *tables, leaf = key.split(".")
                 target = spec
@@ -192,8 +193,8 @@ def toml_value(value) -> str:
     """``value`` (a study setting: string, number, boolean, array or table) in TOML syntax."""
     if isinstance(value, bool):
         return "true" if value else "false"
-    if isinstance(value, str):
-        return json.dumps(value)
+    if isinstance(value, str):  # a basic string: JSON's escapes, and DEL, which TOML refuses raw
+        return json.dumps(value, ensure_ascii=False).replace("\x7f", "\\u007f")
     if isinstance(value, float):
         return {"inf": "inf", "-inf": "-inf", "nan": "nan"}.get(repr(value), repr(value))
     if isinstance(value, int):
@@ -206,7 +207,7 @@ def toml_value(value) -> str:
 
 
 def toml_key(key: str) -> str:
-    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else toml_value(key)
 
 
 def listing(cells: list[Cell]) -> str:
