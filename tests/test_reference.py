@@ -1,12 +1,15 @@
 """The plain reference agent and the lockstep trainer compute the same algorithm."""
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
 import torch
 
+from oymb.core.variants import DEFAULT_VARIANTS, VARIANTS
 from oymb.training.config import TrainConfig
-from oymb.training.reference import Priorities, train_reference
+from oymb.training.reference import IMPLEMENTED, Priorities, train_reference
 from oymb.training.trainer import LockstepTrainer
 
 
@@ -31,14 +34,52 @@ def lockstep_trace(config: TrainConfig | LockstepTrainer):
     return trainer, frame, actions, losses
 
 
-@pytest.mark.parametrize("task,episodes,variant,strategy,run", [
+AGREEMENT_CASES = [
     ("robo-medium", 3, "oymb", "final", 0),
     ("mountaincar", 2, "her", "final", 0),
     ("robo-hard", 2, "oymb", "future", 0),
     ("lunarlander", 4, "oymb", "final", 0),
     ("robo-multi", 8, "oymb", "final", 0),
     ("robo-multi", 8, "oymb-goals", "future", 20),  # real successes of two goals: a split
-])
+]
+PRIORITISED_CASES = [
+    ("robo-medium", 1, "per", "final"),
+    ("mountaincar", 1, "oymb-per", "final"),
+    ("robo-hard", 1, "oymb-per", "future"),
+]
+RESUME_CASES = {  # each variant's byte-identical resume: (test file, test)
+    "her": ("test_reliability.py", "test_sigkill_then_resume_gives_the_same_bytes"),  # default variants
+    "oymb": ("test_reliability.py", "test_sigkill_then_resume_gives_the_same_bytes"),
+    "per": ("test_per.py", "test_a_per_job_resumed_from_its_checkpoint_chain_gives_the_same_rows"),
+    "oymb-per": ("test_per.py", "test_a_per_job_resumed_from_its_checkpoint_chain_gives_the_same_rows"),
+    "oymb-goals": ("test_multi_goal.py",
+                   "test_a_robo_multi_job_resumed_from_its_checkpoint_chain_gives_the_same_rows"),
+}
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_every_registered_variant_has_a_reference_and_a_resume_case(variant):
+    """A new sampler is not done until the plain agent implements it, a test shows the two agree,
+    and a resumed job gives its rows."""
+    assert variant in IMPLEMENTED
+    assert variant in {case[2] for case in AGREEMENT_CASES + PRIORITISED_CASES}
+    file, test = RESUME_CASES[variant]
+    source = (Path(__file__).parent / file).read_text()
+    body = source[source.index(f"def {test}("):]
+    body = body[:body.find("\ndef ", 1) if "\ndef " in body[1:] else len(body)]
+    assert f'"{variant}"' in body or variant in DEFAULT_VARIANTS
+
+
+def test_the_reference_agent_refuses_a_variant_it_does_not_implement(monkeypatch):
+    with pytest.raises(ValueError) as caught:
+        train_reference(TrainConfig("robo-easy", episodes=1), variant="oymb-cap")
+    assert "does not implement variant 'oymb-cap'" in str(caught.value) and "\n" not in str(caught.value)
+    monkeypatch.delitem(IMPLEMENTED, "per")  # a registered sampler whose reference is not written
+    with pytest.raises(ValueError, match="does not implement variant 'per' \\(a registered variant\\)"):
+        train_reference(TrainConfig("robo-easy", episodes=1), variant="per")
+
+
+@pytest.mark.parametrize("task,episodes,variant,strategy,run", AGREEMENT_CASES)
 def test_reference_agent_and_lockstep_trainer_agree(task, episodes, variant, strategy, run):
     config = TrainConfig(task, runs=1, episodes=episodes, variants=(variant,), her_strategy=strategy,
                          first_run=run)
@@ -59,11 +100,7 @@ def test_reference_agent_and_lockstep_trainer_agree(task, episodes, variant, str
     np.testing.assert_allclose(reference.frame.loss, frame.loss, rtol=1e-4)
 
 
-@pytest.mark.parametrize("task,episodes,variant,strategy", [
-    ("robo-medium", 1, "per", "final"),
-    ("mountaincar", 1, "oymb-per", "final"),
-    ("robo-hard", 1, "oymb-per", "future"),
-])
+@pytest.mark.parametrize("task,episodes,variant,strategy", PRIORITISED_CASES)
 def test_reference_agent_and_lockstep_trainer_agree_under_prioritised_replay(
         task, episodes, variant, strategy, monkeypatch):
     """The two compute the same TD errors, hence the same priorities to rounding. Rounding alone

@@ -24,7 +24,7 @@ from oymb.core.agent import init_layers
 from oymb.core.buffer import HerReplayMemory
 from oymb.core.sampler import draw
 from oymb.core.schedules import Schedule
-from oymb.core.variants import get_variant
+from oymb.core.variants import VARIANTS
 from oymb.envs.goal_envs import goal_ids
 from oymb.envs.tasks import make_goal_env
 from oymb.training.config import TrainConfig, agent_seed
@@ -86,6 +86,37 @@ class Priorities:
         self.largest = max(self.largest, float(self.p[slots].max()))
 
 
+class Implemented(NamedTuple):
+    """What one variant's minibatches are, in this loop's terms."""
+
+    box: bool
+    """OYMB's guaranteed share at lambda, on the schedule (else lambda 0: uniform)."""
+    prioritised: bool
+    """The rest of the batch drawn by priority, the loss importance-weighted."""
+    per_goal: bool
+    """The box's real part split equally across the goals."""
+
+
+IMPLEMENTED: dict[str, Implemented] = {
+    "her": Implemented(box=False, prioritised=False, per_goal=False),
+    "oymb": Implemented(box=True, prioritised=False, per_goal=False),
+    "per": Implemented(box=False, prioritised=True, per_goal=False),
+    "oymb-per": Implemented(box=True, prioritised=True, per_goal=False),
+    "oymb-goals": Implemented(box=True, prioritised=False, per_goal=True),
+}
+"""Every variant this agent implements, spelled out: nothing is inferred from a variant's
+settings or sampler, so a new sampler is refused here until its reference is written."""
+
+
+def implemented(variant: str) -> Implemented:
+    """``IMPLEMENTED[variant]``; ``ValueError`` in one line for any other variant."""
+    if variant not in IMPLEMENTED:
+        known = "a registered variant" if variant in VARIANTS else "not a registered variant either"
+        raise ValueError(f"the reference agent does not implement variant {variant!r} ({known}); it "
+                         f"implements {', '.join(IMPLEMENTED)} (its loop is oymb/training/reference.py)")
+    return IMPLEMENTED[variant]
+
+
 class ReferenceRun(NamedTuple):
     frame: pd.DataFrame
     """One row per episode, the lockstep trainer's columns."""
@@ -101,9 +132,7 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
     """Train run ``run`` of ``config`` under ``variant`` (a name in ``oymb.core.variants``) alone."""
     config = config.resolve()
     task = config.spec
-    uses_box = "lam" in get_variant(variant).settings  # OYMB's guaranteed share
-    prioritised = get_variant(variant).prioritised
-    split = get_variant(variant).sampler.per_goal  # the real part split across the goals
+    uses_box, prioritised, split = implemented(variant)
     seed = agent_seed(config.seed, run)
     env = make_goal_env(config.task)
     spaces = env.observation_space
