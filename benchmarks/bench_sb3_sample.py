@@ -94,18 +94,18 @@ def main() -> None:
         for _ in range(args.blocks):
             times["her"].append(per_sample(her, args.samples))
             times["oymb"].append(per_sample(oymb, args.samples))
-        ratio_at[name] = float(np.median(np.array(times["oymb"]) / np.array(times["her"])))
+        ratio_at[size, stored] = float(np.median(np.array(times["oymb"]) / np.array(times["her"])))
         print(f"{name}: sample({BATCH}) HerReplayBuffer {np.median(times['her']) * 1e3:.2f} ms, "
               f"OYMBReplayBuffer {np.median(times['oymb']) * 1e3:.2f} ms "
               f"(composition {oymb.last_composition.real}/{oymb.last_composition.relabelled}/"
               f"{oymb.last_composition.rest})", flush=True)
-        print(f"{name}: ratio OYMB/HER {ratio_at[name]:.2f} "
+        print(f"{name}: ratio OYMB/HER {ratio_at[size, stored]:.2f} "
               f"(median of {args.blocks} paired blocks)", flush=True)
         del her, oymb
-    largest = [name for name in ratio_at if name.startswith(f"{max(args.sizes):,} slots")]
-    verdict = "met" if all(ratio_at[name] <= GOAL for name in largest) else "NOT met"
+    largest = [ratio for (size, _), ratio in ratio_at.items() if size == max(args.sizes)]
+    verdict = "met" if all(ratio <= GOAL for ratio in largest) else "NOT met"
     print(f"goal OYMB within {GOAL}x of HerReplayBuffer at {max(args.sizes):,} slots at every fill: "
-          f"{verdict} ({', '.join(f'{ratio_at[name]:.2f}x' for name in largest)})")
+          f"{verdict} ({', '.join(f'{ratio:.2f}x' for ratio in largest)})")
 
 
 if __name__ == "__main__":

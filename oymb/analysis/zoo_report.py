@@ -19,6 +19,11 @@ RATE = 0.9
 """The evaluation success rate a run must reach."""
 
 
+def steps_to(rate: float) -> str:
+    """The column of the steps until the evaluation success rate first reached ``rate``."""
+    return f"steps_to_{rate * 100:g}pct"
+
+
 def evaluations(frame: pd.DataFrame) -> pd.DataFrame:
     return frame[frame.phase == "eval"].sort_values(["variant", "run", "timesteps"], kind="stable")
 
@@ -41,7 +46,7 @@ def runs_table(cells: dict[str, pd.DataFrame], study: list, rate: float = RATE) 
             within = (np.nan if benchmark is None else
                       float(abs(last.eval_return - benchmark[0]) <= benchmark[1]))
             rows.append({"cell": name, "variant": variant, "run": int(run), "seed": int(last.seed),
-                         f"steps_to_{rate * 100:g}pct": float(reached.iloc[0]) if len(reached) else np.nan,
+                         steps_to(rate): float(reached.iloc[0]) if len(reached) else np.nan,
                          "final_eval_success": float(last.eval_success),
                          "final_eval_return": float(last.eval_return),
                          "train_successes": int(mine.success.sum()),
@@ -53,7 +58,7 @@ def summary_table(runs: pd.DataFrame, study: list, rate: float = RATE) -> pd.Dat
     """Per cell and variant: runs, how many reached ``rate`` within the budget, the median steps
     of those that did, the mean final evaluation return over runs and the zoo's benchmark."""
     configs = {cell.name: cell.config for cell in study}
-    steps = f"steps_to_{rate * 100:g}pct"
+    steps = steps_to(rate)
     rows = []
     for (name, variant), part in runs.groupby(["cell", "variant"], sort=False):
         config = configs[name]
@@ -75,13 +80,11 @@ def comparison_table(runs: pd.DataFrame, baseline: str = "her", rate: float = RA
     from oymb.analysis.paper import HELPS
     from oymb.analysis.report import comparison_row, judged
 
-    steps = f"steps_to_{rate * 100:g}pct"
+    steps = steps_to(rate)
     rows, reached = [], []
     for name, part in runs.groupby("cell", sort=False):
         by = part.pivot(index="run", columns="variant", values="train_successes")
-        for variant in [v for v in by.columns if v != baseline]:
-            if baseline not in by:
-                continue
+        for variant in [v for v in by.columns if v != baseline] if baseline in by else ():
             both = by[[variant, baseline]].dropna()
             rows.append({"cell": name, **comparison_row(both[variant].to_numpy(float),
                                                         both[baseline].to_numpy(float), HELPS, variant,

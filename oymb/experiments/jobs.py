@@ -112,7 +112,7 @@ class SB3:
         return replace(arm, first_run=first_run, runs=runs)
 
     def label(self, arm) -> str:
-        return "".join(c if c.isalnum() or c in "._-" else "_" for c in f"{arm.algo}-{arm.env}")
+        return folder_name(f"{arm.algo}-{arm.env}")
 
     def chunk(self, chunk_runs: int) -> int:
         return 1
@@ -153,17 +153,15 @@ class Zoo(SB3):
         if "env" in spec and spec["env"] not in ENTRIES:
             raise ValueError(f"env must be one of the ids the zoo's goal entries are mapped to, "
                              f"{sorted(ENTRIES)}; got {spec['env']!r}")
-        hyperparams = spec.get("hyperparams", {})
+        hyperparams = spec.get("hyperparams", {})  # not a table: ZooConfig says so below
         for key, value in hyperparams.items() if isinstance(hyperparams, dict) else ():
             if key in self.REFUSED:
                 raise ValueError(f"hyperparams: {key} is not accepted ({self.REFUSED[key]})")
-            if key in self.EVALUATED and isinstance(value, str):
-                _ = evaluated_keywords(key, value)
-        named = evaluated_keywords("replay_buffer_kwargs", hyperparams.get("replay_buffer_kwargs", {})) \
-            if isinstance(hyperparams, dict) else set()
-        inside = sorted(named & set(zoo_runner.OYMB_SETTINGS))
-        if inside:
-            raise ValueError(f"hyperparams: replay_buffer_kwargs may not set {inside[0]}; set it on the cell")
+            named = evaluated_keywords(key, value) if key in self.EVALUATED else set()
+            inside = sorted(named & set(zoo_runner.OYMB_SETTINGS)) if key == "replay_buffer_kwargs" else []
+            if inside:
+                raise ValueError(f"hyperparams: replay_buffer_kwargs may not set {inside[0]}; set it on "
+                                 "the cell")
         config = zoo_runner.from_spec(spec)
         from oymb.core.schedules import MultiplicativeSchedule
         from oymb.integrations.sb3 import REAL_SPLITS
@@ -183,7 +181,7 @@ class Zoo(SB3):
         return zoo_runner.from_dict(values)
 
     def label(self, arm) -> str:
-        return "".join(c if c.isalnum() or c in "._-" else "_" for c in f"zoo-{arm.zoo}-{arm.env}")
+        return folder_name(f"zoo-{arm.zoo}-{arm.env}")
 
     def cost(self, config) -> int:
         """Steps: the cell's, or its entry's ``n_timesteps``."""
@@ -202,6 +200,11 @@ class Zoo(SB3):
 
     def fingerprint(self) -> str:
         return sources_fingerprint("experiments.zoo_runner", ("stable-baselines3", "sb3-contrib", "rl_zoo3"))
+
+
+def folder_name(text: str) -> str:
+    """``text`` with every character a folder name should not hold replaced by ``_``."""
+    return "".join(c if c.isalnum() or c in "._-" else "_" for c in text)
 
 
 def evaluated_keywords(key: str, value) -> set[str]:
