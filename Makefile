@@ -4,12 +4,16 @@ PYTHON ?= python3.11
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
-# what each notebook's outputs depend on: training code decides results (its list, from the
-# imports of oymb/training/trainer.py, is what the results' fingerprint hashes), analysis code only
-# tables and figures
-TRAINING_SOURCES := $(shell $(PYTHON) oymb/experiments/provenance.py)
+# what each notebook's outputs depend on: training code decides results, analysis code only tables
+# and figures. A code file (build/code/NAME.txt, oymb/experiments/provenance.py) lists the code of
+# a lockstep job of some variants, as the results' fingerprint hashes it: the trainer's sources,
+# those variants' samplers and their registry entries (not the registry's whole file), so adding
+# or changing a sampler reruns only the jobs that train it. Rewritten only when it changes.
+code_file = $(shell $(PYTHON) oymb/experiments/provenance.py build/code/$(1).txt $(2))
+TRAINING_SOURCES := $(call code_file,lockstep-paper,her oymb)
+ALL_TRAINING_SOURCES := $(call code_file,lockstep-all,)
 ANALYSIS_SOURCES := oymb/analysis/report.py oymb/analysis/stats.py oymb/analysis/plots.py \
-	oymb/analysis/paper.py oymb/experiments/result_files.py oymb/core/variants.py
+	oymb/analysis/paper.py oymb/experiments/result_files.py oymb/core/registry.py
 TASKS := lunarlander mountaincar robo-easy robo-medium robo-hard
 PAPERMILL = $(PY) -m papermill --no-progress-bar --log-output -k python3
 # the smoke pipeline: every notebook, a few short episodes
@@ -21,8 +25,8 @@ SMOKE_SB3_ARGS := -p study studies/smoke.toml -p out build/smoke/study
 SMOKE_SB3_CELLS := study/S-sb3-bitflip-4
 SMOKE_SB3_AFTER ?= build/smoke/study/.done
 # the code a Stable-Baselines3 run uses (what an SB3 job's fingerprint hashes)
-SB3_SOURCES := oymb/integrations/sb3.py oymb/core/schedules.py oymb/core/checks.py \
-	oymb/experiments/sb3_runner.py
+SB3_SOURCES := oymb/integrations/sb3.py oymb/core/schedules.py oymb/core/checks.py oymb/core/box.py \
+	oymb/core/registry.py oymb/experiments/sb3_runner.py oymb/kernels.py
 
 .PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo bench clean-smoke
 .DELETE_ON_ERROR:
@@ -111,9 +115,9 @@ $(foreach t,$(TASKS),$(eval $(call job,$(1),task-$(t),notebooks/task.ipynb,$(TRA
 $(eval $(call job,$(1),figure1,notebooks/figure1.ipynb,$(TRAINING_SOURCES) oymb/analysis/diagnostics.py \
 	$(ANALYSIS_SOURCES),$(FIGURE1_WRITES),-p root $(1) $(3)))
 $(eval $(call job,$(1),robo,notebooks/robo.ipynb,oymb/envs/robo.py $(ANALYSIS_SOURCES),$(ROBO_WRITES),-p root $(1)))
-$(eval $(call job,$(1),report,notebooks/report.ipynb,$(ANALYSIS_SOURCES),$(REPORT_WRITES),-p root $(1),$(TASK_JOBS)))
+$(eval $(call job,$(1),report,notebooks/report.ipynb,$(TRAINING_SOURCES) $(ANALYSIS_SOURCES),$(REPORT_WRITES),-p root $(1),$(TASK_JOBS)))
 # SB3's DQN with HerReplayBuffer against OYMBReplayBuffer (README.md, "OYMB in Stable-Baselines3")
-$(eval $(call job,$(1),sb3,notebooks/sb3.ipynb,$(SB3_SOURCES) oymb/experiments/study.py \
+$(eval $(call job,$(1),sb3,notebooks/sb3.ipynb,$(SB3_SOURCES) $(TRAINING_SOURCES) oymb/experiments/study.py \
 	oymb/experiments/jobs.py $(ANALYSIS_SOURCES) oymb/analysis/sb3_plots.py $(word 3,$(4)),\
 	$(SB3_WRITES) $(foreach c,$(5),$(c)/$(notdir $(c)).csv.gz $(c)/$(notdir $(c)).json),-p root $(1) $(4)))
 $(1)/.make/sb3.stale: | $(6)
@@ -134,7 +138,7 @@ smoke: build/smoke/all build/smoke/notebooks/study.ipynb build/smoke/fetch-clust
 # studies beyond the paper (README, "Running a study on a cluster"): every cell of a study
 # file, run on Ray (a second run reuses every finished cell and job), then its notebook
 STUDY_ARGS ?= --chunk-runs 20
-build/smoke/study/.done: studies/smoke.toml $(TRAINING_SOURCES) oymb/experiments/study.py \
+build/smoke/study/.done: studies/smoke.toml $(ALL_TRAINING_SOURCES) oymb/experiments/study.py \
 		oymb/experiments/jobs.py oymb/experiments/sb3_runner.py oymb/integrations/sb3.py \
 		oymb/core/schedules.py | $(STAMP)
 	$(PY) -m oymb study $< --out build/smoke/study --chunk-runs 3
@@ -166,7 +170,8 @@ confirm: | $(STAMP)
 # its notebook: the registered comparisons judged, and what is read beside them
 CONFIRM_WRITES := $(foreach f,forest pairs profiles difficulty rivals goals,figures/confirm_$(f).png) \
 	$(foreach t,verdicts aggregates learning difficulty batches goals fetch_steps,tables/confirm_$(t).csv tables/confirm_$(t).md)
-$(eval $(call job,data,confirm,notebooks/confirm.ipynb,studies/confirm.toml oymb/analysis/confirm_report.py oymb/analysis/aggregates.py \
+$(eval $(call job,data,confirm,notebooks/confirm.ipynb,studies/confirm.toml $(call code_file,confirm,--study studies/confirm.toml) \
+	oymb/analysis/confirm_report.py oymb/analysis/aggregates.py \
 	oymb/analysis/study_report.py oymb/experiments/study.py oymb/envs/tasks.py oymb/envs/goal_envs.py \
 	oymb/envs/robo.py $(ANALYSIS_SOURCES) $(sort $(wildcard data/confirm/*/*.csv.gz data/confirm/*/*.json)),\
 	$(CONFIRM_WRITES),-p root data -p study studies/confirm.toml -p out data/confirm))
@@ -178,7 +183,8 @@ fidelity: | $(STAMP)
 
 FIDELITY_WRITES := $(foreach f,forest lunarlander_definitions,figures/fidelity_$(f).png) \
 	$(foreach t,verdicts epsilon_horizon lambda future time,tables/fidelity_$(t).csv tables/fidelity_$(t).md)
-$(eval $(call job,data,fidelity,notebooks/study.ipynb,studies/fidelity.toml oymb/analysis/study_report.py \
+$(eval $(call job,data,fidelity,notebooks/study.ipynb,studies/fidelity.toml $(call code_file,fidelity,--study studies/fidelity.toml) \
+	oymb/analysis/study_report.py \
 	oymb/experiments/study.py $(ANALYSIS_SOURCES) \
 	$(sort $(wildcard data/fidelity/*/*.csv.gz data/fidelity/*/*.json)),$(FIDELITY_WRITES),\
 	-p root data -p study studies/fidelity.toml -p out data/fidelity -p prefix fidelity))
@@ -189,7 +195,8 @@ zoo: | $(STAMP)
 	$(MAKE) data/notebooks/zoo.ipynb
 
 ZOO_WRITES := figures/zoo_evaluations.png $(foreach t,runs summary comparison,tables/zoo_$(t).csv tables/zoo_$(t).md)
-$(eval $(call job,data,zoo,notebooks/zoo.ipynb,studies/zoo.toml oymb/analysis/zoo_report.py \
+$(eval $(call job,data,zoo,notebooks/zoo.ipynb,studies/zoo.toml $(call code_file,zoo,--study studies/zoo.toml) \
+	oymb/analysis/zoo_report.py \
 	oymb/analysis/study_report.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
 	$(sort $(wildcard data/zoo/*/*.csv.gz data/zoo/*/*.json)),$(ZOO_WRITES),\
 	-p root data -p study studies/zoo.toml -p out data/zoo))
@@ -198,7 +205,8 @@ $(eval $(call job,data,zoo,notebooks/zoo.ipynb,studies/zoo.toml oymb/analysis/zo
 # the analysis code changed (a fresh clone renders nothing)
 STUDY_WRITES := $(foreach f,forest lambda epsilon_horizon future lunarlander_definitions,figures/study_$(f).png) \
 	$(foreach t,verdicts epsilon_horizon lambda future time,tables/study_$(t).csv tables/study_$(t).md)
-$(eval $(call job,data,study,notebooks/study.ipynb,studies/beyond.toml oymb/analysis/study_report.py \
+$(eval $(call job,data,study,notebooks/study.ipynb,studies/beyond.toml $(call code_file,study,--study studies/beyond.toml) \
+	oymb/analysis/study_report.py \
 	oymb/experiments/study.py \
 	$(ANALYSIS_SOURCES) $(sort $(wildcard data/study/*/*.csv.gz data/study/*/*.json)),$(STUDY_WRITES),\
 	-p root data -p study studies/beyond.toml -p out data/study))

@@ -91,7 +91,7 @@ def memory_with_real_successes(per_goal: dict[str, int]):
 
 
 def real_goals(memory, drawn) -> np.ndarray:
-    return goal_ids(memory.goal[0, drawn.indices[0, : drawn.n_real[0]]], GOAL_SET)
+    return goal_ids(memory.goal[0, drawn.indices[0, : drawn.real[0]]], GOAL_SET)
 
 
 @pytest.mark.parametrize("per_goal,lam,expected", [
@@ -107,7 +107,7 @@ def test_the_real_share_splits_equally_across_goals_whatever_the_pool_sizes(per_
     for seed in range(20):
         u = np.random.default_rng(seed).random((1, 64))
         drawn = draw(memory, np.array([lam]), u, goal_set=GOAL_SET)
-        assert drawn.n_real[0] == sum(expected)
+        assert drawn.real[0] == sum(expected)
         counts.append(np.bincount(real_goals(memory, drawn), minlength=3))
     assert (np.array(counts) == expected).all()
 

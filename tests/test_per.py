@@ -7,7 +7,8 @@ from conftest import make_memory, resumed_after_a_kill, rows
 from scipy import stats
 
 from oymb.core.buffer import HER, REAL
-from oymb.core.per import OYMBPrioritisedSampler, PrioritisedSampler, SumTrees
+from oymb.core.samplers.oymb_per import OYMBPrioritisedSampler
+from oymb.core.samplers.per import PrioritisedSampler, SumTrees
 from oymb.experiments.result_files import csv_bytes
 from oymb.training.config import TrainConfig
 from oymb.training.trainer import LockstepTrainer
@@ -59,7 +60,7 @@ def test_new_tuples_enter_at_the_largest_priority_and_weights_follow_the_formula
     assert np.allclose(first.weights, 1.0)  # equal priorities: equal weights
     td = np.zeros((1, 64))
     td[0, :] = np.where(first.indices[0] == first.indices[0, 0], 15.0, 0.0)
-    sampler.learned(np.arange(1), first.indices, td)
+    sampler.update_priorities(np.arange(1), first.indices, td)
     slot = first.indices[0, 0]
     assert sampler.max_priority[0] == pytest.approx((15.0 + 1e-6) ** 0.5)
     memory.insert(REAL, np.zeros(2, np.int64), *rows(2, [0, 0]))
@@ -77,8 +78,8 @@ def test_a_priority_update_changes_later_draws(robo_env):
     u = np.random.default_rng(3).random((1, 4000))
     before = sampler.sample(memory, u, np.arange(1)).indices[0]
     small = np.full((1, 20), 0.01)
-    sampler.learned(np.arange(1), np.arange(20)[None], small)
-    sampler.learned(np.arange(1), np.array([[7]]), np.array([[5.0]]))
+    sampler.update_priorities(np.arange(1), np.arange(20)[None], small)
+    sampler.update_priorities(np.arange(1), np.array([[7]]), np.array([[5.0]]))
     after = sampler.sample(memory, u, np.arange(1)).indices[0]
     share = (5.0 ** 0.6) / (5.0 ** 0.6 + 19 * (0.01 + 1e-6) ** 0.6)
     assert (before == 7).mean() < 0.1 and (after == 7).mean() == pytest.approx(share, abs=0.02)
@@ -89,7 +90,7 @@ def test_wrap_around_evicts_a_slots_priority_with_it(robo_env):
     sampler = sampler_for()
     u = np.random.default_rng(4).random((1, 64))
     sampler.sample(memory, u, np.arange(1))
-    sampler.learned(np.arange(1), np.arange(300)[None], np.full((1, 300), 1e-3))
+    sampler.update_priorities(np.arange(1), np.arange(300)[None], np.full((1, 300), 1e-3))
     low = sampler.trees.get(0, np.arange(300)).copy()
     memory.insert(REAL, np.zeros(5, np.int64), *rows(5, [0] * 5))  # overwrites slots 0 .. 4
     sampler.sample(memory, u, np.arange(1))
@@ -103,7 +104,7 @@ def test_oymb_per_keeps_the_guaranteed_share_at_weight_one(robo_env):
     memory.insert(HER, np.zeros(6, np.int64), *rows(6, [1] * 6))
     sampler = sampler_for(OYMBPrioritisedSampler, lam=0.25, delta=1.0, lam_limit=0.25)
     drawn = sampler.sample(memory, np.random.default_rng(5).random((1, 64)), np.arange(1))
-    assert (drawn.n_real[0], drawn.n_her[0], drawn.n_uniform[0]) == (4, 12, 48)
+    assert (drawn.real[0], drawn.relabelled[0], drawn.rest[0]) == (4, 12, 48)
     assert (memory.reward[0, drawn.indices[0, :16]] == 1).all()
     assert (drawn.weights[0, :16] == 1).all() and drawn.weights[0, 16:].max() == 1
 

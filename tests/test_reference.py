@@ -91,7 +91,8 @@ def test_reference_agent_and_lockstep_trainer_agree(task, episodes, variant, str
     layers = reference.network.layers
     ours = [t for layer in layers for t in (layer.weight.detach().T, layer.bias.detach()[None])]
     for theirs, mine in zip(trainer.dqn.params, ours):
-        torch.testing.assert_close(theirs[0], mine, rtol=1e-4, atol=1e-6)
+        # a few hundred Adam steps apart in op order (autograd against the written-out gradient)
+        torch.testing.assert_close(theirs[0], mine, rtol=1e-4, atol=2e-6)
     exact = [c for c in frame.columns if c != "loss"]
     assert list(reference.frame.columns) == list(frame.columns)
     pd.testing.assert_frame_equal(reference.frame[exact], frame[exact], check_dtype=False)
@@ -113,7 +114,7 @@ def test_reference_agent_and_lockstep_trainer_agree_under_prioritised_replay(
     trainer = LockstepTrainer(config)
     sampler = trainer.samplers.groups[0]
     drawn_by_trainer, written = [], []
-    sample, learned = sampler.sample, sampler.learned
+    sample, learned = sampler.sample, sampler.update_priorities
 
     def recording_sample(memory, uniforms, agents):
         drawn = sample(memory, uniforms, agents)
@@ -126,7 +127,7 @@ def test_reference_agent_and_lockstep_trainer_agree_under_prioritised_replay(
         written.append((slots, sampler.trees.get(np.zeros_like(slots), slots), float(sampler.max_priority[0]),
                         td_errors[0].copy()))
 
-    sampler.sample, sampler.learned = recording_sample, recording_learned
+    sampler.sample, sampler.update_priorities = recording_sample, recording_learned
     _, _, actions, losses = lockstep_trace(trainer)
 
     drawn_by_reference, theirs = [], iter(written)

@@ -7,7 +7,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from oymb.core.buffer import HER, REAL
-from oymb.core.sampler import OYMBSampler, UniformSampler, draw
+from oymb.core.sampler import draw
+from oymb.core.samplers.her import UniformSampler
+from oymb.core.samplers.oymb import OYMBSampler
 from oymb.core.schedules import FIGURE1_SCHEDULE, EpsilonSchedule, ManualSchedule, MultiplicativeSchedule
 from oymb.training.config import TrainConfig
 
@@ -33,7 +35,7 @@ def test_oymb_composition_is_the_papers_box(robo_env, real, her, zeros, lam, bat
     n = round(batch * lam)  # Python's round, like the box's round(B lambda)
     n_real = min(n, real)
     n_her = n - n_real if her > 0 else 0  # documented: an empty HER pool gives way to uniform
-    assert (d.n_real[0], d.n_her[0], d.n_uniform[0]) == (n_real, n_her, batch - n_real - n_her)
+    assert (d.real[0], d.relabelled[0], d.rest[0]) == (n_real, n_her, batch - n_real - n_her)
     idx = d.indices[0]
     assert ((0 <= idx) & (idx < memory.size[0])).all()
     assert set(idx[:n_real]) <= set(memory.real_indices[0].tolist())
@@ -56,7 +58,7 @@ def test_draws_after_ring_overwrites_are_never_stale(robo_env, ops):
         memory.obs[0, slots, 1] = kind  # tag each slot with the pool kind that wrote it
         d = draw(memory, np.array([lam]), rng.random((1, 64)))
         batch = memory.gather(d.indices)
-        k, h = d.n_real[0], d.n_her[0]
+        k, h = d.real[0], d.relabelled[0]
         assert (d.indices < memory.size[0]).all()
         assert (batch.reward[0, : k + h] == 1).all()
         assert (batch.obs[0, :k, 1] == REAL).all() and (batch.obs[0, k : k + h, 1] == HER).all()
@@ -68,7 +70,7 @@ def test_her_agents_sample_uniformly_and_have_no_lambda(robo_env):
     sampler = UniformSampler(TrainConfig("robo-easy").resolve(), np.arange(1))
     d = sampler.sample(memory, u, np.arange(1))
     assert np.array_equal(d.indices, draw(memory, np.zeros(1), u).indices)
-    assert (d.n_real[0], d.n_her[0], d.n_uniform[0]) == (0, 0, 64) and d.weights is None
+    assert (d.real[0], d.relabelled[0], d.rest[0]) == (0, 0, 64) and d.weights is None
     assert np.array_equal(d.indices[0], np.floor(u[0] * 60).astype(int))
     sampler.end_episode(0, 1)
     assert np.isnan(sampler.facts(0)["lam"])
@@ -83,14 +85,14 @@ def test_rows_drawn_from_chosen_agents_match_each_agents_own_draw(robo_env):
     every = draw(memory, lam, u)
     picked = draw(memory, lam[[2, 0, 2]], u[[2, 0, 2]], agents=np.array([2, 0, 2]))
     assert np.array_equal(picked.indices, every.indices[[2, 0, 2]])
-    assert np.array_equal(picked.n_real, every.n_real[[2, 0, 2]])
-    assert np.array_equal(picked.n_her, every.n_her[[2, 0, 2]])
+    assert np.array_equal(picked.real, every.real[[2, 0, 2]])
+    assert np.array_equal(picked.relabelled, every.relabelled[[2, 0, 2]])
 
 
 def test_empty_real_pool_takes_all_guaranteed_draws_from_her(robo_env):
     memory = filled(robo_env, 0, 3, 20)
     d = draw(memory, np.array([0.25]), np.random.default_rng(0).random((1, 64)))
-    assert (d.n_real[0], d.n_her[0], d.n_uniform[0]) == (0, 16, 48)
+    assert (d.real[0], d.relabelled[0], d.rest[0]) == (0, 16, 48)
 
 
 def test_multiplicative_schedule_decays_to_the_floor():

@@ -180,18 +180,24 @@ def test_saving_and_loading_keeps_pools_and_lambda(tmp_path):
     loaded.learn(50, reset_num_timesteps=False)
 
 
-def test_box_agrees_with_the_lockstep_samplers_rule():
-    from oymb.core.buffer import HER, REAL
-    from oymb.core.sampler import composition_counts
+def test_one_box_rule_for_both_runners():
+    """OYMBReplayBuffer's make-up and the lockstep samplers' counts are one function, and a
+    batch of one buffer is that function's row for one agent."""
+    import inspect
 
-    class Pools:  # the counts composition_counts reads from a memory
-        def __init__(self, real, her):
-            self.count = {REAL: np.array([real]), HER: np.array([her])}
+    import oymb.core.sampler as lockstep
+    from oymb.core.box import guaranteed
 
-    for real, her, lam, batch in [(0, 0, 0.5, 64), (3, 0, 0.5, 64), (0, 5, 0.25, 32), (100, 100, 0.65, 64),
-                                  (10, 1, 1.0, 16)]:
-        n_real, n_her, n_rest = composition_counts(np.array([lam]), batch, Pools(real, her))
-        assert box(batch, lam, real, her) == Composition(int(n_real[0]), int(n_her[0]), int(n_rest[0]))
+    assert "guaranteed(" in inspect.getsource(box) and "guaranteed(" in inspect.getsource(lockstep.box_counts)
+    cases = [(0, 0, 0.5, 64), (3, 0, 0.5, 64), (0, 5, 0.25, 32), (100, 100, 0.65, 64), (10, 1, 1.0, 16)]
+    real, her, lam = (np.array([c[i] for c in cases]) for i in range(3))
+    for batch in (16, 64):
+        rows = guaranteed(lam, batch, real, her)
+        for i, (r, h, la, _) in enumerate(cases):
+            n = round(batch * la)
+            expected = (min(n, r), n - min(n, r) if h > 0 else 0)
+            assert box(batch, la, r, h) == Composition(*expected, batch - sum(expected))
+            assert tuple(int(part[i]) for part in rows) == (*expected, batch - sum(expected))
 
 
 @settings(max_examples=40, deadline=None)

@@ -5,20 +5,26 @@ from dataclasses import replace
 from pathlib import Path
 
 from oymb.experiments.jobs import RUNNERS, identity
-from oymb.experiments.provenance import code_fingerprint, module_sources
+from oymb.experiments.provenance import code_fingerprint, code_parts
 from oymb.experiments.sb3_runner import SB3Config, train
 from oymb.experiments.study import load_study
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_the_sb3_fingerprint_covers_the_runner_the_buffer_and_the_sb3_version_not_the_trainer():
-    names = {p.name for p in module_sources("experiments.sb3_runner")}
-    assert {"sb3_runner.py", "sb3.py", "schedules.py", "__init__.py"} <= names
-    assert not names & {"trainer.py", "jobs.py", "study.py", "provenance.py", "config.py"}
+def test_the_sb3_fingerprint_covers_the_runner_its_variants_buffers_and_the_sb3_version_not_the_trainer():
+    sources, entries = code_parts("experiments.sb3_runner", ("her", "oymb"), "sb3_buffer")
+    names = {p.name for p in sources}
+    assert {"sb3_runner.py", "sb3.py", "box.py", "schedules.py", "__init__.py"} <= names
+    assert not names & {"trainer.py", "jobs.py", "study.py", "provenance.py", "config.py", "variants.py",
+                        "sampler.py", "oymb.py"}
+    assert [e.split("'")[1] for e in entries] == ["her", "oymb"]
+    her_only = {p.name for p in code_parts("experiments.sb3_runner", ("her",), "sb3_buffer")[0]}
+    assert "sb3.py" not in her_only  # a change to OYMBReplayBuffer leaves SB3's HER arms as they were
     config = SB3Config("DQN", "BitFlippingEnv", 100)
-    assert identity(config)["code_fingerprint"] == RUNNERS["sb3"].fingerprint() != code_fingerprint()
+    assert identity(config)["code_fingerprint"] == RUNNERS["sb3"].fingerprint(config) != code_fingerprint()
     assert identity(config)["config"]["runner"] == "sb3"
+    assert "lam" not in identity(config.for_variant("her"))["config"]  # settings it does not read
 
 
 def test_the_sb3_study_holds_the_notebooks_comparison_and_its_future_twin():

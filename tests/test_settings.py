@@ -5,7 +5,7 @@ import pytest
 
 from oymb.cli import build_parser, main
 from oymb.core import variants
-from oymb.core.sampler import UniformSampler
+from oymb.core.samplers.her import UniformSampler
 from oymb.experiments.result_files import csv_bytes
 from oymb.experiments.study import CELL_KEYS, load_study
 from oymb.training.config import TrainConfig, settings
@@ -77,7 +77,8 @@ def test_bad_sampler_settings_get_one_line_and_exit_2(tmp_path, capsys, args, me
 
 
 def test_a_new_sampler_is_one_registry_entry_away(monkeypatch):
-    copy = variants.Variant("uniform-copy", "HER again", UniformSampler, ())
+    copy = variants.Variant("uniform-copy", "HER again", "oymb.core.samplers.her:UniformSampler")
+    assert copy.sampler_class is UniformSampler
     monkeypatch.setitem(variants.VARIANTS, copy.name, copy)
     config = TrainConfig("robo-easy", runs=2, episodes=4, variants=("her", "uniform-copy"))
     frame = LockstepTrainer(config).run()

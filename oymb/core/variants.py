@@ -1,62 +1,32 @@
-"""The variant registry: each variant's name, its sampler and the settings it depends on.
+"""The variant registry: one entry per variant, in the order tables and figures show them.
 
 A variant is what a job trains besides the shared DQN + HER machinery: the sampler that picks
-its minibatches (docs/design.md, "Samplers"). The trainer, the reference agent, the study, the
-reports and the plots ask this table; nothing else names a variant. Adding a sampler is a new
-class (``oymb.core.sampler`` shows the interface) and one entry here (docs/design.md, "Adding a
-sampler").
+its minibatches (docs/design.md, "Samplers"), and where it has one its Stable-Baselines3 replay
+buffer. The trainer, the SB3 runners, the reference agent's tests, the study, the reports and
+the plots ask this table; nothing else names a variant. This file holds the entries and nothing
+else: a result's fingerprint holds its own variants' entries, not the file (docs/design.md,
+"Adding a sampler").
 """
 
-from __future__ import annotations
+from oymb.core.registry import Variant, lookup
 
-from dataclasses import dataclass
-
-from oymb.core.per import OYMBPrioritisedSampler, PrioritisedSampler
-from oymb.core.sampler import OYMBGoalsSampler, OYMBSampler, Sampler, UniformSampler
-
-SAMPLER_SETTINGS = ("lam", "delta", "lam_limit", "per_alpha", "per_beta", "per_eps")
-"""The config fields that only some samplers read; a variant lists the ones it depends on."""
-
-
-@dataclass(frozen=True)
-class Variant:
-    name: str
-    label: str
-    """How figures and tables name it."""
-    sampler: type[Sampler]
-    settings: tuple[str, ...]
-    """The entries of ``SAMPLER_SETTINGS`` its runs depend on (a study shares an arm's runs
-    between cells that differ only in the others)."""
-
-    @property
-    def prioritised(self) -> bool:
-        """Whether its minibatches carry importance weights (and its rows their mean and beta)."""
-        return self.sampler.prioritised
-
-
-_LAMBDA = ("lam", "delta", "lam_limit")
-_PER = ("per_alpha", "per_beta", "per_eps")
-
-VARIANTS: dict[str, Variant] = {
-    v.name: v
-    for v in (
-        Variant("her", "HER", UniformSampler, ()),
-        Variant("oymb", "HER + OYMB", OYMBSampler, _LAMBDA),
-        Variant("per", "HER + PER", PrioritisedSampler, _PER),
-        Variant("oymb-per", "HER + OYMB + PER", OYMBPrioritisedSampler, _LAMBDA + _PER),
-        Variant("oymb-goals", "HER + OYMB per goal", OYMBGoalsSampler, _LAMBDA),
-    )
-}
-"""Every variant, in the order tables and figures show them."""
-
-DEFAULT_VARIANTS: tuple[str, ...] = ("her", "oymb")
+ENTRIES = (
+    Variant("her", "HER", "oymb.core.samplers.her:UniformSampler",
+            sb3_buffer="stable_baselines3.her.her_replay_buffer:HerReplayBuffer"),
+    Variant("oymb", "HER + OYMB", "oymb.core.samplers.oymb:OYMBSampler",
+            sb3_buffer="oymb.integrations.sb3:OYMBReplayBuffer",
+            sb3_settings=("lam", "delta", "lam_limit", "real_split")),
+    Variant("per", "HER + PER", "oymb.core.samplers.per:PrioritisedSampler"),
+    Variant("oymb-per", "HER + OYMB + PER", "oymb.core.samplers.oymb_per:OYMBPrioritisedSampler"),
+    Variant("oymb-goals", "HER + OYMB per goal", "oymb.core.samplers.oymb_goals:OYMBGoalsSampler"),
+)
+DEFAULT_VARIANTS = ("her", "oymb")
 BASELINE = "her"
 """The variant every other one is compared against unless a comparison names another."""
+
+VARIANTS: dict[str, Variant] = {v.name: v for v in ENTRIES}
 
 
 def get_variant(name: str) -> Variant:
     """The variant called ``name``; an unknown name raises ``ValueError`` listing the valid ones."""
-    try:
-        return VARIANTS[name]
-    except KeyError:
-        raise ValueError(f"unknown variant {name!r}; expected one of: {', '.join(VARIANTS)}") from None
+    return lookup(VARIANTS, name)

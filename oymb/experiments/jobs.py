@@ -85,8 +85,9 @@ class Lockstep:
             trainer.close()
         return frame, self.steps(frame)
 
-    def fingerprint(self) -> str:
-        return code_fingerprint()
+    def fingerprint(self, config) -> str:
+        """The trainer's code and that of the job's own variants (``code_fingerprint``)."""
+        return code_fingerprint(config.variants)
 
 
 class SB3:
@@ -129,8 +130,9 @@ class SB3:
 
         return sb3_runner.train(config)
 
-    def fingerprint(self) -> str:
-        return sources_fingerprint("experiments.sb3_runner", ("stable-baselines3",))
+    def fingerprint(self, config) -> str:
+        return sources_fingerprint("experiments.sb3_runner", ("stable-baselines3",), config.variants,
+                                   "sb3_buffer")
 
 
 class Zoo(SB3):
@@ -198,8 +200,9 @@ class Zoo(SB3):
 
         return zoo_runner.train(config)
 
-    def fingerprint(self) -> str:
-        return sources_fingerprint("experiments.zoo_runner", ("stable-baselines3", "sb3-contrib", "rl_zoo3"))
+    def fingerprint(self, config) -> str:
+        return sources_fingerprint("experiments.zoo_runner", ("stable-baselines3", "sb3-contrib", "rl_zoo3"),
+                                   config.variants, "sb3_buffer")
 
 
 def folder_name(text: str) -> str:
@@ -234,9 +237,14 @@ def runner_of(config) -> Lockstep | SB3 | Zoo:
 
 
 def identity(config) -> dict:
-    """What a saved result or checkpoint must match to be reused: its config and its runner's
-    code (as it reads back from a file)."""
-    same = {"config": config.to_dict(), "code_fingerprint": runner_of(config).fingerprint()}
+    """What a saved result or checkpoint must match to be reused (as it reads back from a file):
+    the settings its runs read (``read_settings``: not those only other variants read), its
+    code (its runner's and its own variants', ``fingerprint``) and the float kernels it ran on
+    (``oymb.kernels``)."""
+    from oymb.kernels import kernel_settings
+
+    same = {"config": config.read_settings(), "code_fingerprint": runner_of(config).fingerprint(config),
+            "kernels": kernel_settings()}
     return json.loads(json.dumps(same, default=list))
 
 
@@ -247,7 +255,7 @@ def same_job(meta: Path, config) -> bool | None:
         return None
     try:
         saved = json.loads(Path(meta).read_text())
-        return {k: saved.get(k) for k in ("config", "code_fingerprint")} == identity(config)
+        return {k: saved.get(k) for k in ("config", "code_fingerprint", "kernels")} == identity(config)
     except (OSError, ValueError, AttributeError):
         return False
 
@@ -290,18 +298,22 @@ def peak_memory_mib() -> float:
 
 def run_job(values: dict) -> dict:
     """Train the job whose config is ``values`` (a Ray task's body, one torch thread): its CSV
-    bytes, where it ran, its time, steps and peak memory, and its code fingerprint."""
+    bytes, where it ran (host, node, CPU), its time, steps and peak memory, its code fingerprint
+    and the kernels it ran on."""
     import torch
+
+    from oymb.kernels import cpu, kernel_settings
 
     runner = RUNNERS[values.get("runner", "lockstep")]
     torch.set_num_threads(JOB_THREADS)
     reset_peak_memory()
     started = time.monotonic()
-    frame, steps = runner.train(runner.from_dict(values))
+    config = runner.from_dict(values)
+    frame, steps = runner.train(config)
     import ray
 
     node = ray.get_runtime_context().get_node_id() if ray.is_initialized() else "local"
     return {"csv": csv_bytes(frame), "host": socket.gethostname(), "node": node,
             "wall_time_s": round(time.monotonic() - started, 2), "agent_steps": steps,
             "peak_rss_mib": peak_memory_mib(),
-            "code_fingerprint": runner.fingerprint()}
+            "code_fingerprint": runner.fingerprint(config), "kernels": kernel_settings(), "cpu": cpu()}

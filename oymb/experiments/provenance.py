@@ -1,7 +1,18 @@
-"""Provenance: the training-code fingerprint, the git commit and the versions a result was made with.
+"""Provenance: a result's code fingerprint, the git commit and the versions it was made with.
 
-Run as a script (``python oymb/experiments/provenance.py``) it lists the training sources, one per
-line, for the Makefile; that path imports nothing but the standard library.
+A result's code is its runner's (the trainer, or an SB3 runner, with what they import from
+``oymb``) and its own variants': each variant's registry entry and its sampler's module with
+what that imports. The registry's file (``oymb/core/variants.py``) is hashed entry by entry,
+never whole, and the trainer imports no sampler, so adding or changing one variant leaves every
+other variant's results as they were (docs/design.md, "Adding a sampler").
+
+Run as a script it writes, for the Makefile, a *code file*: one line per source of a job's code
+with its SHA-256 and one per variant entry, rewritten only when they change, so a notebook job
+that reads it reruns exactly when its code does::
+
+    python oymb/experiments/provenance.py FILE [VARIANT ...] [--study STUDY.toml ...]
+
+(no variants: every registered one). That path imports nothing but the standard library.
 """
 
 from __future__ import annotations
@@ -12,13 +23,17 @@ import os
 import platform
 import subprocess
 import sys
+import tomllib
 from importlib import metadata
 from pathlib import Path
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
 TRAINING_ROOT = "training.trainer"
-"""The module (its name under ``oymb``) whose code, with everything it imports from ``oymb``,
-decides a training result."""
+"""The module (its name under ``oymb``) whose code, with everything it imports from ``oymb``
+and its variants' samplers, decides a training result."""
+REGISTRY = "core.variants"
+"""The registry's module: hashed as the entries of a job's variants, not as a file."""
+DEFAULT_VARIANTS = ("her", "oymb")
 VERSIONED_PACKAGES = ("oymb", "torch", "gymnasium", "numpy", "pandas", "box2d")
 
 
@@ -30,7 +45,7 @@ def _source(name: str) -> Path | None:
 
 def _oymb_imports(path: Path) -> set[str]:
     """The ``oymb`` modules that the source file ``path`` imports (as module names under ``oymb``).
-    A module it imports that has no source here (an old name, ``oymb/_aliases.py``) is an error:
+    A module it imports that has no source here (an old flat name such as ``oymb.config``) is an error:
     the walk would miss the code behind it."""
     found = set()
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
@@ -63,26 +78,89 @@ def module_sources(root: str) -> list[Path]:
     return sorted(_source(name) for name in seen)
 
 
-def training_sources() -> list[Path]:
-    """The training root's sources (``module_sources``): the code that decides a result."""
-    return module_sources(TRAINING_ROOT)
+def registry_entries() -> dict[str, ast.Call]:
+    """The registry's entries by name: each ``Variant(...)`` call of its file, as written."""
+    tree = ast.parse(_source(REGISTRY).read_text())
+    return {node.args[0].value: node for node in ast.walk(tree)
+            if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "Variant"
+            and node.args and isinstance(node.args[0], ast.Constant)}
 
 
-def sources_fingerprint(root: str, packages: tuple[str, ...] = ()) -> str:
-    """A hash of ``module_sources(root)`` and the installed versions of ``packages``."""
+def entry_module(entry: ast.Call, field: str) -> str | None:
+    """The module (its name under ``oymb``) of an entry's ``sampler`` or ``sb3_buffer``, where it
+    is one of the package's."""
+    given = dict(zip(("name", "label", "sampler"), entry.args)) | {k.arg: k.value for k in entry.keywords}
+    value = ast.literal_eval(given[field]) if field in given else None
+    module = value.partition(":")[0] if isinstance(value, str) else ""
+    return module.split(".", 1)[1] if module.startswith("oymb.") else None
+
+
+def code_parts(root: str, variants: tuple[str, ...] | None = None, field: str = "sampler",
+               ) -> tuple[list[Path], list[str]]:
+    """The sources of a job's code and its variants' entries (as written): ``module_sources(root)``
+    but the registry's file, and for each of ``variants`` (default: all registered) its entry and
+    the sources of the module its ``field`` names."""
+    entries = registry_entries()
+    unknown = [v for v in variants or () if v not in entries]
+    if unknown:
+        raise ValueError(f"unknown variant {unknown[0]!r}; expected one of: {', '.join(entries)}")
+    chosen = [(name, entries[name]) for name in (variants if variants is not None else entries)]
+    sources = set(module_sources(root))
+    for _, entry in chosen:
+        module = entry_module(entry, field)
+        sources.update(module_sources(module) if module else ())
+    sources.discard(_source(REGISTRY))
+    return sorted(sources), [ast.unparse(entry) for _, entry in chosen]
+
+
+def training_sources(variants: tuple[str, ...] | None = None) -> list[Path]:
+    """The sources that decide a lockstep result of ``variants`` (default: any variant)."""
+    return code_parts(TRAINING_ROOT, variants)[0]
+
+
+def sources_fingerprint(root: str, packages: tuple[str, ...] = (), variants: tuple[str, ...] | None = (),
+                        field: str = "sampler") -> str:
+    """A hash of ``code_parts(root, variants, field)`` and the installed versions of ``packages``."""
     digest = hashlib.sha256()
-    for source in module_sources(root):
+    sources, entries = code_parts(root, variants, field)
+    for source in sources:
         digest.update(source.relative_to(PACKAGE_DIR).as_posix().encode())
         digest.update(source.read_bytes())
+    for entry in entries:
+        digest.update(entry.encode())
     for package in packages:
         digest.update(f"{package}=={metadata.version(package)}".encode())
     return digest.hexdigest()[:16]
 
 
-def code_fingerprint() -> str:
-    """A hash of the training sources: results and checkpoints from other training code don't
-    match, and editing anything else (reports, plots, the CLI) leaves it as it is."""
-    return sources_fingerprint(TRAINING_ROOT)
+def code_fingerprint(variants: tuple[str, ...] = DEFAULT_VARIANTS) -> str:
+    """A hash of the trainer's sources and those of ``variants``: results and checkpoints from
+    other training code don't match, and editing anything else (reports, plots, the CLI, another
+    variant's sampler) leaves it as it is."""
+    return sources_fingerprint(TRAINING_ROOT, variants=tuple(variants))
+
+
+def study_variants(path: Path | str) -> tuple[str, ...]:
+    """Every variant a study file's cells name, read as text (a cell naming none trains the
+    default ones)."""
+    data = tomllib.loads(Path(path).read_text())
+    default = data.get("defaults", {}).get("variants", list(DEFAULT_VARIANTS))
+    named = [cell.get("variants", default) for cell in data.get("cells", {}).values()]
+    for grid in data.get("grids", {}).values():
+        named += grid.get("product", {}).get("variants", [grid.get("variants", default)])
+    return tuple(dict.fromkeys(v for names in named for v in names))
+
+
+def write_code_file(path: Path, variants: tuple[str, ...] | None) -> Path:
+    """The code file of a lockstep job of ``variants`` at ``path``, rewritten only if it changed."""
+    sources, entries = code_parts(TRAINING_ROOT, variants)
+    root = PACKAGE_DIR.parent
+    text = "".join(f"{hashlib.sha256(s.read_bytes()).hexdigest()}  {s.relative_to(root).as_posix()}\n"
+                   for s in sources) + "".join(f"entry  {e}\n" for e in entries)
+    if not path.exists() or path.read_text() != text:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    return path
 
 
 def git_commit() -> str:
@@ -111,12 +189,14 @@ def versions() -> dict[str, str]:
 
 
 def provenance() -> dict:
-    """Where and with what a result was made."""
+    """Where and with what a result was made: the commit, versions, machine, its CPU (model and
+    instruction sets) and the float kernels in force (``oymb.kernels``)."""
     import torch
+
+    from oymb.kernels import cpu, kernel_settings
 
     return {
         "git_commit": git_commit(),
-        "code_fingerprint": code_fingerprint(),
         "versions": versions(),
         "python": platform.python_version(),
         "machine": {
@@ -124,10 +204,27 @@ def provenance() -> dict:
             "processor": platform.processor() or platform.machine(),
             "cpus": os.cpu_count(),
             "torch_threads": torch.get_num_threads(),
+            "cpu": cpu(),
         },
+        "kernels": kernel_settings(),
     }
 
 
+def main(argv: list[str]) -> int:
+    if not argv or argv[0].startswith("-"):
+        print("usage: provenance.py FILE [VARIANT ...] [--study STUDY.toml ...]", file=sys.stderr)
+        return 2
+    path, rest = Path(argv[0]), argv[1:]
+    studies = [rest[i + 1] for i, a in enumerate(rest) if a == "--study"]
+    named = [a for i, a in enumerate(rest) if a != "--study" and (i == 0 or rest[i - 1] != "--study")]
+    variants = tuple(dict.fromkeys(named + [v for s in studies for v in study_variants(s)])) or None
+    try:
+        sys.stdout.write(f"{write_code_file(path, variants)}\n")
+    except ValueError as e:
+        print(e, file=sys.stderr)
+        return 2
+    return 0
+
+
 if __name__ == "__main__":
-    root = PACKAGE_DIR.parent
-    sys.stdout.write("".join(f"{p.relative_to(root).as_posix()}\n" for p in training_sources()))
+    sys.exit(main(sys.argv[1:]))

@@ -22,14 +22,18 @@ import numpy as np
 import pandas as pd
 
 from oymb.core.checks import check_counts
+from oymb.core.registry import load
+from oymb.core.variants import VARIANTS as REGISTERED
 
 ALGOS = {"DQN": "discrete", "SAC": "continuous", "TD3": "continuous", "DDPG": "continuous"}
 """The algorithms that take a HER buffer, and the actions each needs."""
-VARIANTS = {"her": "HerReplayBuffer", "oymb": "OYMBReplayBuffer"}
+VARIANTS = {name: v for name, v in REGISTERED.items() if v.sb3_buffer}
+"""The registered variants with a Stable-Baselines3 replay buffer (``oymb.core.variants``)."""
 STRATEGIES = ("final", "future", "episode")
 REAL_SPLITS = ("pooled", "per-goal")
-OYMB_SETTINGS = ("lam", "delta", "lam_limit", "real_split")
-"""What only the ``oymb`` variant reads (a ``her`` arm is shared by cells differing in these)."""
+OYMB_SETTINGS = tuple(dict.fromkeys(name for v in VARIANTS.values() for name in v.sb3_settings))
+"""The settings only some variants' buffers read (each entry's ``sb3_settings``): a ``her`` arm is
+shared by cells differing in these, and they do not enter its identity."""
 SET_BY_RUNNER = {"env", "policy", "replay_buffer_class", "replay_buffer_kwargs", "seed", "device",
                  "verbose", "_init_setup_model", "tensorboard_log"}
 """Algorithm arguments ``algo_kwargs`` may not set: the runner sets them."""
@@ -82,8 +86,11 @@ class SB3Config:
 
     def for_variant(self, variant: str) -> SB3Config:
         """``variant``'s part of this job, with the settings it does not read at their defaults."""
-        ignored = {} if variant == "oymb" else {name: getattr(DEFAULTS, name) for name in OYMB_SETTINGS}
-        return replace(self, variants=(variant,), **ignored)
+        return replace(self, variants=(variant,), **unread(self, DEFAULTS, variant))
+
+    def read_settings(self) -> dict:
+        """What decides this job's runs: every setting but those none of its variants' buffers read."""
+        return read_settings(self)
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first bad value and what is accepted."""
@@ -137,6 +144,25 @@ class SB3Config:
 DEFAULTS = SB3Config("DQN", "BitFlippingEnv", 1)
 
 
+def unread(config, defaults, variant: str) -> dict:
+    """The settings of ``OYMB_SETTINGS`` that ``variant``'s buffer does not read, at their defaults."""
+    return {name: getattr(defaults, name) for name in OYMB_SETTINGS
+            if name not in VARIANTS[variant].sb3_settings}
+
+
+def read_settings(config) -> dict:
+    """``config.to_dict()`` without the settings none of its variants' buffers reads, numbers of
+    ``NUMBERS`` as floats (8 and 8.0 are one setting)."""
+    read = {name for v in config.variants for name in VARIANTS[v].sb3_settings}
+    found = {k: v for k, v in config.to_dict().items() if k not in OYMB_SETTINGS or k in read}
+    return {k: float(v) if k in NUMBERS and isinstance(v, int) and not isinstance(v, bool) else v
+            for k, v in found.items()}
+
+
+NUMBERS = ("lam", "delta", "lam_limit")
+"""The settings that are numbers (the others are counts, names or tables)."""
+
+
 def from_spec(spec: dict) -> SB3Config:
     """The ``SB3Config`` a study cell's table describes (``ValueError`` or ``TypeError``)."""
     keys = [f.name for f in SB3Config.__dataclass_fields__.values() if f.name != "first_run"]
@@ -185,15 +211,9 @@ def make_env(config: SB3Config):
 
 def buffer(config: SB3Config, variant: str) -> tuple[type, dict]:
     """The replay buffer class and arguments of ``variant``, counting successes (``counting``)."""
-    from stable_baselines3 import HerReplayBuffer
-
-    from oymb.integrations.sb3 import OYMBReplayBuffer
-
     kwargs = {"n_sampled_goal": config.her_k, "goal_selection_strategy": config.her_strategy}
-    if variant == "her":
-        return counting(HerReplayBuffer), kwargs
-    return counting(OYMBReplayBuffer), {**kwargs, "lam": config.lam, "delta": config.delta,
-                                        "lam_limit": config.lam_limit, "real_split": config.real_split}
+    entry = VARIANTS[variant]
+    return counting(load(entry.sb3_buffer)), {**kwargs, **{k: getattr(config, k) for k in entry.sb3_settings}}
 
 
 def counting(buffer_class: type) -> type:

@@ -44,7 +44,7 @@ else takes the task table's value."""
 CELL_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 LOCAL_ONLY = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
 """Environment for an embedded Ray instance: with it Ray binds 127.0.0.1, not the network."""
-JOB_FACTS = ("host", "node", "wall_time_s", "agent_steps", "peak_rss_mib")
+JOB_FACTS = ("host", "node", "cpu", "wall_time_s", "agent_steps", "peak_rss_mib")
 """What a cell's JSON records of each job it took rows from."""
 
 
@@ -330,11 +330,14 @@ def connect(address: str | None) -> None:
 
     if ray.is_initialized():
         return
+    from oymb.kernels import runtime_env
+
+    workers = {"env_vars": runtime_env()}  # the jobs run on this process's float kernels
     if address or os.environ.get("RAY_ADDRESS"):
-        ray.init(address=address, log_to_driver=False)
+        ray.init(address=address, log_to_driver=False, runtime_env=workers)
     else:  # "local": a new instance of our own, even where other Ray instances run on this machine
         os.environ.update(LOCAL_ONLY)
-        ray.init(address="local", include_dashboard=False, log_to_driver=False)
+        ray.init(address="local", include_dashboard=False, log_to_driver=False, runtime_env=workers)
 
 
 def run_study(path: Path | str, out: Path | str, address: str | None = None, chunk_runs: int = 10,
@@ -378,9 +381,14 @@ def run_jobs(out: Path, todo: list[Job], total: int, address: str | None, progre
             ready, _ = ray.wait(list(pending), num_returns=1)
             job = pending.pop(ready[0])
             result = ray.get(ready[0])
+            made = identity(job.config)
+            if result["kernels"] != made["kernels"]:
+                raise StudyError(f"job {job.arm}/{job.name} ran on other float kernels than this process "
+                                 f"({result['kernels']} against {made['kernels']}); its worker's "
+                                 "environment was not this one")
             csv, meta = job_paths(out, job)
             csv.parent.mkdir(parents=True, exist_ok=True)
-            write_result(csv, meta, result.pop("csv"), {**identity(job.config), **result})
+            write_result(csv, meta, result.pop("csv"), {**made, **result})
             steps += result["agent_steps"]
             bar.update(1)
             bar.set_postfix(agent_steps_per_s=round(steps / (time.monotonic() - started)), refresh=False)

@@ -31,9 +31,11 @@ import numpy as np
 import pandas as pd
 
 from oymb.core.checks import check_counts
+from oymb.core.registry import load
+from oymb.experiments import sb3_runner
 
-VARIANTS = ("her", "oymb")
-OYMB_SETTINGS = ("lam", "delta", "lam_limit", "real_split")
+VARIANTS = tuple(sb3_runner.VARIANTS)
+OYMB_SETTINGS = sb3_runner.OYMB_SETTINGS
 """What only the ``oymb`` variant reads (a ``her`` arm is shared by cells differing in these)."""
 ZOO_KEYS = {"n_timesteps", "policy", "normalize", "n_envs", "env_wrapper", "vec_env_wrapper", "frame_stack",
             "callback", "monitor_kwargs", "env_kwargs", "policy_kwargs", "replay_buffer_kwargs",
@@ -86,8 +88,11 @@ class ZooConfig:
         return range(self.first_run, self.first_run + self.runs)
 
     def for_variant(self, variant: str) -> ZooConfig:
-        ignored = {} if variant == "oymb" else {name: getattr(DEFAULTS, name) for name in OYMB_SETTINGS}
+        ignored = sb3_runner.unread(self, DEFAULTS, variant)
         return replace(self, variants=(variant,), **ignored)
+
+    def read_settings(self) -> dict:
+        return sb3_runner.read_settings(self)
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first bad value and what is accepted."""
@@ -172,19 +177,17 @@ def buffer(config: ZooConfig, variant: str) -> type:
     ``replay_buffer_kwargs`` reach it as the zoo passes them. Neither counts the successes it
     draws (``batch_success`` is NaN): under the entries' ``VecNormalize`` a minibatch's rewards are
     normalised, and the count compares them with the reward for reaching the goal."""
-    from stable_baselines3 import HerReplayBuffer
+    entry = sb3_runner.VARIANTS[variant]
+    if not entry.sb3_settings:
+        return load(entry.sb3_buffer)
+    settings = {name: getattr(config, name) for name in entry.sb3_settings}
+    base = load(entry.sb3_buffer)
 
-    from oymb.integrations.sb3 import OYMBReplayBuffer
-
-    if variant == "her":
-        return HerReplayBuffer
-    settings = {name: getattr(config, name) for name in OYMB_SETTINGS}
-
-    class Configured(OYMBReplayBuffer):
+    class Configured(base):
         def __init__(self, *args, **kwargs):
             super().__init__(*args, **{**settings, **kwargs})
 
-    Configured.__name__ = Configured.__qualname__ = "OYMBReplayBuffer"
+    Configured.__name__ = Configured.__qualname__ = base.__name__
     return Configured
 
 

@@ -25,6 +25,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from stable_baselines3.her.goal_selection_strategy import GoalSelectionStrategy
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
+from oymb.core.box import LambdaState, guaranteed, split
 from oymb.core.schedules import MultiplicativeSchedule
 
 PAIR_CHUNK = 4096
@@ -55,15 +56,9 @@ class Composition:
 
 
 def box(batch_size: int, lam: float, real_pool: int, relabelled_pool: int) -> Composition:
-    """The paper's box: n = round(B lambda), n_real = min(n, real pool), n_relabelled = n - n_real.
-
-    Rule for short pools: both pools are drawn from with replacement, so a short pool is
-    reused; an empty relabelled pool hands its share to the rest (as ``oymb.core.sampler`` does).
-    """
-    n = int(np.rint(batch_size * lam))
-    real = min(n, real_pool)
-    relabelled = n - real if relabelled_pool > 0 else 0
-    return Composition(real, relabelled, batch_size - real - relabelled)
+    """The minibatch's make-up by the paper's box (``oymb.core.box.guaranteed``, the rule the
+    lockstep samplers use)."""
+    return Composition(*guaranteed(lam, batch_size, real_pool, relabelled_pool))
 
 
 Weights = Callable[[np.ndarray, Sequence[int]], np.ndarray]
@@ -161,9 +156,7 @@ class OYMBReplayBuffer(HerReplayBuffer):
             handle_timeout_termination=handle_timeout_termination, n_sampled_goal=n_sampled_goal,
             goal_selection_strategy=goal_selection_strategy, copy_info_dict=copy_info_dict,
         )
-        self.schedule = MultiplicativeSchedule(lam, delta, lam if lam_limit is None else lam_limit)
-        self.lam = float(self.schedule.initial())
-        """Today's share of successful tuples per minibatch."""
+        self.share = LambdaState(MultiplicativeSchedule(lam, delta, lam if lam_limit is None else lam_limit))
         self.episodes_done = 0
         """Finished episodes, over all environments."""
         self.real_success = np.zeros((self.buffer_size, self.n_envs), dtype=bool)
@@ -195,6 +188,11 @@ class OYMBReplayBuffer(HerReplayBuffer):
             self.__dict__.update(real_split="pooled", goals=[], _goal_ids={}, goal_of=np.full((0, 0), -1),
                                  _goal_pools=[], _sums=PrefixSums(self.buffer_size * self.n_envs, 3))
             self._refresh(np.arange(self.buffer_size * self.n_envs))
+        if "share" not in state:  # pickled when lambda was kept beside its schedule
+            self.share = LambdaState(state["schedule"])
+            self.share.lam[0] = state["lam"]
+            self.__dict__.pop("schedule")
+            self.__dict__.pop("lam")
 
     # ---- storing -------------------------------------------------------------------------
 
@@ -218,7 +216,7 @@ class OYMBReplayBuffer(HerReplayBuffer):
         self._refresh(overwritten)
         for _ in range(int(np.sum(done))):
             self.episodes_done += 1
-            self.lam = float(self.schedule.next(np.array([self.lam]), np.array([self.episodes_done]))[0])
+            self.share.end_episode(0, self.episodes_done)
 
     def _overwritten(self) -> np.ndarray:
         """The flat indices whose episodes ``HerReplayBuffer.add`` is about to drop (its
@@ -332,6 +330,15 @@ class OYMBReplayBuffer(HerReplayBuffer):
 
     # ---- sampling ------------------------------------------------------------------------
 
+    @property
+    def lam(self) -> float:
+        """Today's share of successful tuples per minibatch (set it to move the share by hand)."""
+        return float(self.share.lam[0])
+
+    @lam.setter
+    def lam(self, value: float) -> None:
+        self.share.lam[0] = value
+
     def pool_sizes(self) -> tuple[int, int]:
         """(real successes, relabelled successes) that may be sampled; a relabelled success
         counts once per goal."""
@@ -344,61 +351,68 @@ class OYMBReplayBuffer(HerReplayBuffer):
         return tuple(len(pool) for pool in self._goal_pools)
 
     def sample(self, batch_size: int, env: VecNormalize | None = None) -> DictReplayBufferSamples:  # type: ignore[override]
+        """The box's real and relabelled successes, then the rest as ``HerReplayBuffer`` samples it
+        (the same random calls in the same order); the stored transitions of the real part and of
+        the rest's unrelabelled part are gathered in one pass."""
         real_pool, relabelled_pool = self.pool_sizes()
         counts = box(batch_size, self.lam, real_pool, relabelled_pool)
         shape = self.ep_length.shape
-        parts, self.last_indices = [], {}
+        self.last_indices = {}
+        real = np.zeros(0, np.int64)
         if self.real_split == "per-goal":
-            flat, per_goal = self._draw_real_per_goal(counts.real)
+            real, per_goal = self._draw_real_per_goal(counts.real)
             counts = replace(counts, real_per_goal=per_goal)
         elif counts.real:
             picks = np.random.randint(0, real_pool, size=counts.real)  # as np.random.choice draws
-            flat = self._sums.select(REAL, picks, self._leaf_weights)
+            real = self._sums.select(REAL, picks, self._leaf_weights)
         if counts.real:
-            slots, envs = np.unravel_index(flat, shape)
-            self.last_indices["real"] = (slots, envs)
-            parts.append(self._get_real_samples(slots, envs, env))
+            self.last_indices["real"] = np.unravel_index(real, shape)
+        relabelled = None
         if counts.relabelled:
             targets = np.random.random(counts.relabelled) * relabelled_pool
             slots, envs = np.unravel_index(self._sums.select(RELABELLED, targets, self._leaf_weights), shape)
             goal_slots = self._successful_goal_slots(slots, envs)
-            self.last_indices["relabelled"] = (slots, envs, goal_slots)
-            parts.append(self._get_relabelled_samples(slots, envs, goal_slots, env))
+            self.last_indices["relabelled"] = relabelled = (slots, envs, goal_slots)
+        stored, virtual, gathered = real, None, None
+        if counts.rest:  # HerReplayBuffer.sample's draw: its stored part after its relabelled one
+            rest = self._valid_sample(counts.rest)
+            n_virtual = int(self.her_ratio * counts.rest)
+            stored, virtual = np.concatenate([real, rest[n_virtual:]]), rest[:n_virtual]
+        parts = []
+        if len(stored):
+            gathered = self._get_real_samples(*np.unravel_index(stored, shape), env)
+            parts.append(take(gathered, slice(0, counts.real)))
+        if relabelled is not None:
+            parts.append(self._get_relabelled_samples(*relabelled, env))
         if counts.rest:
-            parts.append(self._her_sample(counts.rest, env))
+            virtual_part = self._get_virtual_samples(*np.unravel_index(virtual, shape), env)
+            parts += [take(gathered, slice(counts.real, None)), virtual_part]
         self.last_composition = counts
-        return concatenate(parts)
+        return concatenate([p for p in parts if p is not None])
 
     def _draw_real_per_goal(self, n_real: int) -> tuple[np.ndarray, tuple[int, ...]]:
-        """``n_real`` real successes split equally across the goals that have any (a remainder
-        one each to the first such goals in goal order), each goal's share drawn uniformly from
-        its own: the flat indices, goal after goal, and each goal's count."""
+        """``n_real`` real successes split (``oymb.core.box.split``) across the goals that have any,
+        in goal order, each goal's share drawn uniformly from its own: the flat indices, goal after
+        goal, and each goal's count."""
         sizes = self.goal_pool_sizes()
         active = [goal for goal, size in enumerate(sizes) if size]
         shares = [0] * len(sizes)
-        if n_real:
-            each, remainder = divmod(n_real, len(active))
-            for rank, goal in enumerate(active):
-                shares[goal] = each + (rank < remainder)
+        for goal, share in zip(active, split(n_real, len(active)) if n_real else ()):
+            shares[goal] = share
         flat = [self._goal_pools[goal][np.random.randint(0, sizes[goal], size=share)]
                 for goal, share in enumerate(shares) if share]
         return (np.concatenate(flat) if flat else np.zeros(0, np.int64)), tuple(shares)
 
-    def _her_sample(self, batch_size: int, env: VecNormalize | None) -> DictReplayBufferSamples:
-        """``HerReplayBuffer.sample(batch_size, env)``, the same random calls and the same batch,
-        drawing from the kept pool of valid transitions instead of scanning ``ep_length``."""
+    def _valid_sample(self, batch_size: int) -> np.ndarray:
+        """``HerReplayBuffer.sample``'s draw of flat (slot, env) indices, the same random call,
+        from the kept pool of valid transitions instead of a scan of ``ep_length``."""
         n_valid = int(self._sums.totals()[VALID])
         if not n_valid:
             raise RuntimeError(
                 "Unable to sample before the end of the first episode. We recommend choosing a value "
                 "for learning_starts that is greater than the maximum number of timesteps in the environment."
             )
-        flat = self._sums.select(VALID, np.random.randint(0, n_valid, size=batch_size), self._leaf_weights)
-        slots, envs = np.unravel_index(flat, self.ep_length.shape)
-        n_virtual = int(self.her_ratio * batch_size)
-        real = self._get_real_samples(slots[n_virtual:], envs[n_virtual:], env)
-        virtual = self._get_virtual_samples(slots[:n_virtual], envs[:n_virtual], env)
-        return concatenate([real, virtual])
+        return self._sums.select(VALID, np.random.randint(0, n_valid, size=batch_size), self._leaf_weights)
 
     def _successful_goal_slots(self, slots: np.ndarray, envs: np.ndarray) -> np.ndarray:
         """For each transition, one goal it meets among its candidates, uniformly."""
@@ -437,6 +451,19 @@ class OYMBReplayBuffer(HerReplayBuffer):
             dones=self.to_torch(self.dones[slots, envs] * (1 - self.timeouts[slots, envs])).reshape(-1, 1),
             rewards=self.to_torch(self._normalize_reward(rewards.reshape(-1, 1), env)),
         )
+
+
+def take(samples: DictReplayBufferSamples, rows: slice) -> DictReplayBufferSamples | None:
+    """The rows ``rows`` of ``samples`` (None when there are none)."""
+    if len(samples.actions[rows]) == 0:
+        return None
+    return DictReplayBufferSamples(
+        observations={key: o[rows] for key, o in samples.observations.items()},
+        actions=samples.actions[rows],
+        next_observations={key: o[rows] for key, o in samples.next_observations.items()},
+        dones=samples.dones[rows],
+        rewards=samples.rewards[rows],
+    )
 
 
 def concatenate(parts: list[DictReplayBufferSamples]) -> DictReplayBufferSamples:

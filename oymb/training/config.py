@@ -1,7 +1,9 @@
 """``TrainConfig``: one lockstep training job, its defaults from the task table, validated.
 
-Its fields are the project's one list of settings: the command line's flags and a study
-cell's keys are generated from them (``settings()``), with each field's docstring as its help.
+Its fields are the project's one list of settings: the trainer's own (``JobSettings``, each
+field's docstring its help) and those the registered samplers declare (``Option``, beside each
+sampler). The command line's flags and a study cell's keys are generated from them
+(``settings()``), and so are their checks.
 """
 
 from __future__ import annotations
@@ -9,15 +11,16 @@ from __future__ import annotations
 import ast
 import inspect
 import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, make_dataclass
 from functools import cache
 
 import numpy as np
 
 from oymb.core.buffer import HER_SUCCESS, STRATEGIES
 from oymb.core.checks import check_counts
+from oymb.core.registry import TASK, all_options
 from oymb.core.schedules import EpsilonSchedule, MultiplicativeSchedule, Schedule
-from oymb.core.variants import DEFAULT_VARIANTS, SAMPLER_SETTINGS, VARIANTS, get_variant
+from oymb.core.variants import DEFAULT_VARIANTS, VARIANTS, get_variant
 from oymb.envs.tasks import TASKS, Task, get_task
 
 
@@ -33,9 +36,15 @@ def setting(default, kind: str, choices=None, study: bool = True):
     return field(default=default, metadata={"kind": kind, "choices": choices, "study": study})
 
 
+SAMPLER_OPTIONS = all_options(VARIANTS.values())
+"""Every setting a registered lockstep sampler declares, by name: only some samplers read each."""
+SAMPLER_SETTINGS = tuple(SAMPLER_OPTIONS)
+
+
 @dataclass(frozen=True)
-class TrainConfig:
-    """One lockstep training job; ``None`` fields take the task table's value."""
+class JobSettings:
+    """The trainer's own settings, which every variant reads; ``None`` fields take the task
+    table's value. ``TrainConfig`` adds the samplers' declared settings."""
 
     task: str = setting(None, "choice", tuple(TASKS))
     """Task name, a key of the task table."""
@@ -47,18 +56,6 @@ class TrainConfig:
     """Root seed; run i is seeded from (seed, i) under every variant."""
     variants: tuple[str, ...] = setting(DEFAULT_VARIANTS, "names", tuple(VARIANTS))
     """Which variants to train, all in lockstep on the same seeds."""
-    lam: float | None = setting(None, "number")
-    """OYMB's initial lambda, in [0, 1]."""
-    delta: float | None = setting(None, "number")
-    """OYMB's per-episode factor on lambda, > 0."""
-    lam_limit: float | None = setting(None, "number")
-    """OYMB's floor (delta < 1) or cap (delta > 1) on lambda."""
-    per_alpha: float = setting(0.6, "number")
-    """PER's priority exponent: priorities are (|TD error| + eps)^alpha."""
-    per_beta: float = setting(0.4, "number")
-    """PER's importance-sampling exponent at the first episode, annealed linearly to 1."""
-    per_eps: float = setting(1e-6, "number")
-    """PER's constant added to |TD error|, > 0."""
     her_strategy: str = setting("final", "choice", STRATEGIES)
     """HER relabelling: final (the paper) or future."""
     her_k: int = setting(4, "positive")
@@ -77,24 +74,43 @@ class TrainConfig:
     splits a cell's runs into jobs itself)."""
 
     def resolve(self) -> ResolvedConfig:
-        """This config with every default filled in from the task table, validated."""
+        """This config with every default filled in from the task table, validated; numbers as
+        floats (8 and 8.0 are one setting)."""
         task = get_task(self.task)
         episodes = self.episodes if self.episodes is not None else task.episodes
         filled = asdict(self) | {
             "runs": self.runs if self.runs is not None else task.runs,
             "episodes": episodes,
-            "lam": self.lam if self.lam is not None else task.lam,
-            "delta": self.delta if self.delta is not None else task.delta,
-            "lam_limit": self.lam_limit if self.lam_limit is not None else task.lam_limit,
             "variants": tuple(self.variants),
             "batch_size": self.batch_size if self.batch_size is not None else task.dqn.batch_size,
         }
+        for option in SAMPLER_OPTIONS.values():
+            if option.default == TASK and filled[option.name] is None:
+                filled[option.name] = getattr(task, option.name)
+        for s in settings():
+            if s.kind == "number" and _is_number(filled[s.name]):
+                filled[s.name] = float(filled[s.name])
         if self.capacity is None:
             filled["capacity"] = copies(self.her_strategy, self.her_k) * episodes * task.episode_length
         return ResolvedConfig(**filled)
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+TrainConfig = make_dataclass(
+    "TrainConfig",
+    [(o.name, object, setting(None if o.default == TASK else o.default, o.kind, o.choices))
+     for o in SAMPLER_OPTIONS.values()],
+    bases=(JobSettings,), frozen=True,
+    namespace={"__doc__": "One lockstep training job: the trainer's settings (``JobSettings``) and "
+               "every setting a registered sampler declares; ``None`` fields take the task table's "
+               "value.", "__module__": __name__},
+)
 
 
 def copies(her_strategy: str, her_k: int) -> int:
@@ -137,17 +153,13 @@ class ResolvedConfig(TrainConfig):
         for name, accepted in (("her_strategy", STRATEGIES), ("her_success", HER_SUCCESS)):
             if getattr(self, name) not in accepted:
                 raise ValueError(f"{name} must be one of {accepted}, got {getattr(self, name)!r}")
-        for name in ("lam", "delta", "lam_limit", "epsilon_horizon", "per_alpha", "per_beta", "per_eps"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-                raise ValueError(f"{name} must be a finite number, got {value!r}")
-        if self.per_alpha < 0:
-            raise ValueError(f"per_alpha must be >= 0, got {self.per_alpha!r}")
-        if not 0.0 <= self.per_beta <= 1.0:
-            raise ValueError(f"per_beta must lie in [0, 1], got {self.per_beta!r}")
-        if self.per_eps <= 0:
-            raise ValueError(f"per_eps must be > 0, got {self.per_eps!r}")
-        self.schedule()
+        value = self.epsilon_horizon
+        if not _is_number(value) or not math.isfinite(value):
+            raise ValueError(f"epsilon_horizon must be a finite number, got {value!r}")
+        for option in SAMPLER_OPTIONS.values():
+            option.validate(getattr(self, option.name))
+        for name in self.variants:
+            get_variant(name).sampler_class.check_config(self)
         self.epsilon_schedule()
         if self.batch_size > self.capacity:
             raise ValueError(
@@ -176,6 +188,12 @@ class ResolvedConfig(TrainConfig):
         ignored = {name: getattr(defaults, name) for name in SAMPLER_SETTINGS if name not in depends}
         return replace_config(self, variants=(variant,), **ignored)
 
+    def read_settings(self) -> dict:
+        """What decides this job's runs: every setting but the sampler settings none of its
+        variants reads (adding a sampler, or a setting to one, leaves other jobs as they were)."""
+        read = {name for v in self.variants for name in get_variant(v).settings}
+        return {k: v for k, v in self.to_dict().items() if k not in SAMPLER_OPTIONS or k in read}
+
 
 def replace_config(config: ResolvedConfig, **changes) -> ResolvedConfig:
     """``config`` with ``changes``, validated."""
@@ -200,10 +218,11 @@ class Setting:
 
 @cache
 def settings() -> tuple[Setting, ...]:
-    """Every ``TrainConfig`` field with its kind, choices, default and docstring."""
-    tree = ast.parse(inspect.getsource(TrainConfig))
+    """Every ``TrainConfig`` field with its kind, choices, default and docstring (a sampler
+    setting's from its declaration)."""
+    tree = ast.parse(inspect.getsource(JobSettings))
     body = tree.body[0].body
-    docs = {}
+    docs = {name: option.doc for name, option in SAMPLER_OPTIONS.items()}
     for node, after in zip(body, body[1:]):
         if isinstance(node, ast.AnnAssign) and isinstance(after, ast.Expr):
             docs[node.target.id] = " ".join(str(after.value.value).split())

@@ -178,7 +178,7 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
             indices, weights = drawn.indices[0], np.ones(B)
             if prioritised:
                 priorities.admit(memory)
-                rest = np.arange(B) >= drawn.n_real[0] + drawn.n_her[0]
+                rest = np.arange(B) >= drawn.real[0] + drawn.relabelled[0]
                 slots, weights = priorities.draw(u[2:], int(memory.size[0]), beta, rest)
                 indices = np.where(rest, slots, indices)
             batch = memory.gather(indices[None])
@@ -201,8 +201,8 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
 
             actions.append(action)
             losses.append(loss.item())
-            real_goal = goal_ids(batch.goal[0, : drawn.n_real[0]], goal_set)  # the real part's goals
-            sums += (loss.item(), (batch.reward[0] > 0).mean(), drawn.n_real[0] / B, drawn.n_her[0] / B,
+            real_goal = goal_ids(batch.goal[0, : drawn.real[0]], goal_set)  # the real part's goals
+            sums += (loss.item(), (batch.reward[0] > 0).mean(), drawn.real[0] / B, drawn.relabelled[0] / B,
                      weights.astype(np.float32).mean(), *np.bincount(real_goal, minlength=len(goal_set)) / B)
             steps += 1
             obs = next_obs

@@ -58,7 +58,7 @@ class SamplerGroups:
         self.runs = runs
         self.names = config.variants
         self.groups: list[Sampler] = [
-            get_variant(name).sampler(config, np.arange(i * runs, (i + 1) * runs), schedule)
+            get_variant(name).sampler_class(config, np.arange(i * runs, (i + 1) * runs), schedule)
             for i, name in enumerate(config.variants)
         ]
         self.prioritised = np.repeat([g.prioritised for g in self.groups], runs)
@@ -84,9 +84,9 @@ class SamplerGroups:
                                       else d.weights for d in draws])
         return Draw(*(np.concatenate(column) for column in zip(*(d[:4] for d in draws))), weights)
 
-    def learned(self, agents: np.ndarray, drawn: Draw, errors: np.ndarray) -> None:
+    def update_priorities(self, agents: np.ndarray, drawn: Draw, errors: np.ndarray) -> None:
         for g, at in self._split(agents):
-            g.learned(agents[at], drawn.indices[at], errors[at])
+            g.update_priorities(agents[at], drawn.indices[at], errors[at])
 
     def state_dict(self) -> dict:
         return {name: g.state_dict() for name, g in zip(self.names, self.groups)}
@@ -204,13 +204,13 @@ class LockstepTrainer:
         batch = self.memory.gather(drawn.indices, agents)
         loss, errors = self.dqn.update(batch, agents, drawn.weights)
         self.guard.check("loss", loss, agents, self.record.episode[agents])
-        self.samplers.learned(agents, drawn, errors)
-        per_step = [loss, (batch.reward > 0).mean(axis=1), drawn.n_real / batch_size,
-                    drawn.n_her / batch_size]
+        self.samplers.update_priorities(agents, drawn, errors)
+        per_step = [loss, (batch.reward > 0).mean(axis=1), drawn.real / batch_size,
+                    drawn.relabelled / batch_size]
         if drawn.weights is not None:
             per_step.append(drawn.weights.mean(axis=1))
         if self.record.goals:  # the real part's goals
-            real = pool_positions(drawn.n_real, np.zeros_like(drawn.n_real), batch_size)[0]
+            real = pool_positions(drawn.real, np.zeros_like(drawn.real), batch_size)[0]
             goal = goal_ids(batch.goal, self.goal_set)
             per_step.extend(((goal == g) & real).mean(axis=1) for g in range(len(self.goal_set)))
         self.record.add_step(sel, np.stack(per_step, axis=1))

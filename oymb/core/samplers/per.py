@@ -1,5 +1,5 @@
 """Prioritised experience replay over the HER memory (Schaul et al. 2016, proportional;
-docs/design.md, "Prioritised replay").
+docs/design.md, "Prioritised replay"): the variant ``per``.
 
 Each agent's slots carry priorities ``(|TD error| + eps)^alpha`` in a sum tree; a draw picks
 slot i with probability P(i) = p_i / sum p and weights it by ``(N P(i))^-beta``, normalised by
@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from oymb.core.buffer import HER, REAL, HerReplayMemory
-from oymb.core.sampler import Draw, Sampler, composition_counts, pool_positions
+from oymb.core.buffer import HerReplayMemory
+from oymb.core.registry import Option
+from oymb.core.sampler import Draw, Sampler
 
 
 class SumTrees:
@@ -88,9 +89,20 @@ class SumTrees:
             start = half
 
 
+PER_OPTIONS = (
+    Option("per_alpha", "number", 0.6, "PER's priority exponent: priorities are (|TD error| + eps)^alpha.",
+           lambda v: v >= 0, "be >= 0"),
+    Option("per_beta", "number", 0.4, "PER's importance-sampling exponent at the first episode, annealed "
+           "linearly to 1.", lambda v: 0.0 <= v <= 1.0, "lie in [0, 1]"),
+    Option("per_eps", "number", 1e-6, "PER's constant added to |TD error|, > 0.", lambda v: v > 0, "be > 0"),
+)
+"""The settings of prioritised replay, declared once for every prioritised sampler."""
+
+
 class PrioritisedSampler(Sampler):
     """Proportional prioritised replay over the whole HER memory (the variant ``per``)."""
 
+    settings = PER_OPTIONS
     prioritised = True
 
     def __init__(self, config, agents, schedule=None):
@@ -151,7 +163,7 @@ class PrioritisedSampler(Sampler):
         return Draw(slots, nothing, nothing, np.full(len(agents), uniforms.shape[1]),
                     weights.astype(np.float32))
 
-    def learned(self, agents, indices, td_errors):
+    def update_priorities(self, agents, indices, td_errors):
         rows = self.local(agents)
         local = np.repeat(np.arange(len(self.agents))[rows], indices.shape[1])
         priorities = (np.abs(td_errors.astype(np.float64)) + self.eps) ** self.alpha
@@ -174,42 +186,3 @@ class PrioritisedSampler(Sampler):
         self.trees.load_leaves(np.asarray(state["leaves"], np.float64))
         for name in ("max_priority", "seen", "filled", "episode"):
             getattr(self, name)[:] = state[name]
-
-
-class OYMBPrioritisedSampler(PrioritisedSampler):
-    """OYMB's guaranteed share from the success pools, at weight 1, and the rest of the batch
-    by priority with its importance weights (the variant ``oymb-per``)."""
-
-    def __init__(self, config, agents, schedule=None):
-        super().__init__(config, agents)
-        self.schedule = schedule or config.schedule()
-        self.lam = np.full(len(self.agents), self.schedule.initial())
-
-    def sample(self, memory, uniforms, agents):
-        rows = self.local(agents)
-        self._admit(memory, agents, rows)
-        n_real, n_her, n_rest = composition_counts(self.lam[rows], uniforms.shape[1], memory, agents)
-        is_real, is_her = pool_positions(n_real, n_her, uniforms.shape[1])
-        slots, weights = self._prioritised(memory, uniforms, agents, rows, part=~(is_real | is_her))
-        agents = np.asarray(agents)
-        for kind, chosen in ((REAL, is_real), (HER, is_her)):
-            if chosen.any():
-                at = np.floor(uniforms * memory.count[kind][agents][:, None]).astype(np.int64)
-                slots = np.where(chosen, memory.pool[kind][agents[:, None], at], slots)
-        weights = np.where(is_real | is_her, 1.0, weights)
-        return Draw(slots, n_real, n_her, n_rest, weights.astype(np.float32))
-
-    def end_episode(self, agent, episodes_done):
-        super().end_episode(agent, episodes_done)
-        i = agent - self.first
-        self.lam[i] = self.schedule.next(self.lam[i : i + 1], np.array([episodes_done]))[0]
-
-    def facts(self, agent):
-        return {**super().facts(agent), "lam": float(self.lam[agent - self.first])}
-
-    def state_dict(self):
-        return {**super().state_dict(), "lam": self.lam.copy()}
-
-    def load_state_dict(self, state):
-        super().load_state_dict(state)
-        self.lam[:] = state["lam"]

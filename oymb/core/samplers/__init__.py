@@ -1,0 +1,1 @@
+"""The lockstep samplers, one module per variant (registered in ``oymb.core.variants``)."""
