@@ -161,10 +161,11 @@ study: | $(STAMP)
 	$(PY) -m oymb study studies/beyond.toml --out data/study $(STUDY_ARGS)
 	$(MAKE) data/notebooks/study.ipynb
 
-# the confirmatory study (docs/design.md, "Confirmatory study"), registered before it ran: every
-# cell of studies/confirm.toml into data/confirm (resumable: a rerun skips finished jobs)
+# the confirmatory study (docs/design.md, "Confirmatory study"), registered before it ran: its record
+# data/confirm, every cell of studies/confirm.toml, made once and never retrained (--record checks
+# it is complete and unchanged, whatever code made it), then its notebook
 confirm: | $(STAMP)
-	$(PY) -m oymb study studies/confirm.toml --out data/confirm $(STUDY_ARGS)
+	$(PY) -m oymb study studies/confirm.toml --out data/confirm --record
 	$(MAKE) data/notebooks/confirm.ipynb
 
 # its notebook: the registered comparisons judged, and what is read beside them

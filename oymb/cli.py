@@ -139,6 +139,10 @@ def build_parser() -> Parser:
     s.add_argument("--list", action="store_true",
                    help="print the study's cells, grids expanded and defaults written in, as a study "
                    "file, and exit (trains nothing)")
+    s.add_argument("--record", action="store_true",
+                   help="--out is the study's registered record (a confirmatory study's results, made "
+                   "by the code of its day): check that every cell is there, from this study file, "
+                   "as its JSON says, and train nothing")
     s.add_argument("--set", action="append", metavar="KEY=VALUE", dest="overrides",
                    help="a setting for every cell, replacing the file's (VALUE in TOML syntax, e.g. "
                    "--set timesteps=300): to try a big study file on a small budget; repeatable")
@@ -179,7 +183,7 @@ def study(parser: Parser, args: argparse.Namespace) -> int:
             print(listing(cells), end="")
             return 0
         run_study(args.file, args.out, address=args.address, chunk_runs=args.chunk_runs,
-                  overrides=overrides)
+                  overrides=overrides, record=args.record)
     except (StudyError, LockedError, ResultError) as e:
         parser.error(str(e))
     return 0

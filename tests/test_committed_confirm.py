@@ -16,7 +16,7 @@ from scipy import stats
 from oymb.analysis import aggregates, confirm_report
 from oymb.analysis.stats import ALPHA
 from oymb.analysis.study_report import load_cells
-from oymb.experiments.study import cell_paths, finished, load_hypotheses, load_study
+from oymb.experiments.study import cell_paths, check_record, load_hypotheses, load_study
 
 STUDY = ROOT / "studies" / "confirm.toml"
 TABLES = ("verdicts", "aggregates", "learning", "difficulty", "batches", "goals", "fetch_steps")
@@ -44,9 +44,9 @@ def table(stem: str) -> pd.DataFrame:
 def test_every_cell_is_committed_at_its_runs_and_seeds_from_one_clean_commit_and_the_file():
     digest = hashlib.sha256(STUDY.read_bytes()).hexdigest()
     commits = set()
+    assert [c.name for c in check_record(STUDY, DATA / "confirm")] == [c.name for c in load_study(STUDY)]
     for cell in load_study(STUDY):
         csv, meta = cell_paths(DATA / "confirm", cell)
-        assert finished(csv, meta, cell.config), cell.name  # its config and today's training code
         saved = json.loads(meta.read_text())
         assert saved["study_file"]["sha256"] == digest, cell.name
         assert cell.config.seed == 10000  # fresh seeds: every earlier result starts at 0
@@ -153,3 +153,20 @@ def test_the_aggregates_are_the_interquartile_means_of_each_familys_success_rate
             assert row.runs == len(rates) and row.cells == len(h.cells)
             assert row.iqm == pytest.approx(stats.trim_mean(rates, 0.25), rel=1e-9)
             assert row.iqm_ci_low <= row.iqm <= row.iqm_ci_high
+
+
+def test_the_record_is_refused_when_its_study_file_or_a_cell_changed(tmp_path):
+    import shutil
+
+    from oymb.experiments.study import StudyError
+
+    record = tmp_path / "confirm"
+    shutil.copytree(DATA / "confirm", record)
+    study = tmp_path / "confirm.toml"
+    study.write_text(STUDY.read_text().replace("runs = 20", "runs = 21", 1))
+    with pytest.raises(StudyError, match="was not made from .* as it is now"):
+        check_record(study, record)
+    name = load_study(STUDY)[0].name
+    (record / name / f"{name}.csv.gz").write_bytes(b"")
+    with pytest.raises(Exception, match=name):
+        check_record(STUDY, record)

@@ -55,6 +55,10 @@ class Lockstep:
     def from_dict(self, values: dict) -> ResolvedConfig:
         return TrainConfig(**{**values, "variants": tuple(values["variants"])}).resolve()
 
+    def defaults(self, config: ResolvedConfig) -> dict:
+        """The settings of ``config``'s task and variants at their defaults."""
+        return TrainConfig(config.task, variants=config.variants).resolve().read_settings()
+
     def arm(self, config: ResolvedConfig, variant: str) -> ResolvedConfig:
         """``variant``'s part of ``config``, from run 0 (HER's runs ignore lambda's schedule)."""
         return replace_config(config.for_variant(variant), first_run=0)
@@ -105,6 +109,13 @@ class SB3:
         from oymb.experiments import sb3_runner
 
         return sb3_runner.from_dict(values)
+
+    def defaults(self, config) -> dict:
+        """The settings of ``config``'s algorithm, env and variants at their defaults."""
+        from dataclasses import fields
+
+        required = {f.name: getattr(config, f.name) for f in fields(config) if f.name in ("algo", "env", "timesteps", "zoo")}
+        return type(config)(**required, variants=config.variants).read_settings()
 
     def arm(self, config, variant: str):
         return replace(config.for_variant(variant), first_run=0)

@@ -286,6 +286,36 @@ def finished(csv: Path, meta: Path, config) -> bool:
     return True
 
 
+def same_settings(recorded: dict, config) -> bool:
+    """Whether a cell's recorded config is ``config``'s: every setting it reads as recorded, and a
+    setting added since (not in the record) at its default, which is how the trainer ran before it
+    existed. Read by ``check_record``, never to reuse a job's rows for training."""
+    now = json.loads(json.dumps(config.read_settings(), default=list))
+    defaults = json.loads(json.dumps(runner_of(config).defaults(config), default=list))
+    return all(recorded[k] == v if k in recorded else defaults.get(k) == v for k, v in now.items())
+
+
+def check_record(path: Path | str, out: Path | str) -> list[Cell]:
+    """The cells of a registered record (``oymb study FILE --record``): every cell of the study file
+    ``path`` complete in ``out``, its rows as its JSON's SHA-256 says, made from this study file (its
+    recorded SHA-256) at the settings the file gives it now, whatever code made it. Trains nothing;
+    ``StudyError`` in one line for the first cell that is not so."""
+    cells = load_study(path)
+    digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    for cell in cells:
+        csv, meta = cell_paths(Path(out), cell)
+        if not meta.exists():
+            raise StudyError(f"{out} is not the record of {path}: cell {cell.name!r} is missing ({meta})")
+        saved = json.loads(meta.read_text())
+        if saved.get("study_file", {}).get("sha256") != digest:
+            raise StudyError(f"{meta} was not made from {path} as it is now (its SHA-256 differs): a "
+                             "record's study file never changes")
+        if not same_settings(saved.get("config", {}), cell.config):
+            raise StudyError(f"{meta} records other settings than {path} gives cell {cell.name!r}")
+        read_verified_csv(csv, meta)
+    return cells
+
+
 def job_paths(out: Path, job: Job) -> tuple[Path, Path]:
     folder = out / "jobs" / job.arm
     return folder / f"{job.name}.csv.gz", folder / f"{job.name}.json"
@@ -341,9 +371,15 @@ def connect(address: str | None) -> None:
 
 
 def run_study(path: Path | str, out: Path | str, address: str | None = None, chunk_runs: int = 10,
-              progress: bool | None = None, overrides: dict | None = None) -> dict[str, pd.DataFrame]:
+              progress: bool | None = None, overrides: dict | None = None,
+              record: bool = False) -> dict[str, pd.DataFrame]:
     """Run every unfinished job of the study in ``path`` (its cells with ``overrides``) into
-    ``out``; the cells' results."""
+    ``out``; the cells' results. With ``record``: ``out`` is the study's registered record, read
+    as it is and never trained (``check_record``)."""
+    if record:
+        if overrides:
+            raise StudyError("--record reads a registered record as it was made; it takes no --set")
+        return {cell.name: read_verified_csv(*cell_paths(Path(out), cell)) for cell in check_record(path, out)}
     if not isinstance(chunk_runs, int) or chunk_runs <= 0:
         raise StudyError(f"--chunk-runs must be a positive integer, got {chunk_runs!r}")
     cells = load_study(path, overrides)
