@@ -4,6 +4,11 @@ PYTHON ?= python3.11
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+# the float kernels every process make starts runs on, fixed before it loads anything (oymb/kernels.py;
+# OYMB_KERNELS=native make ... runs unpinned, and its results say so)
+$(shell $(PYTHON) oymb/kernels.py build/kernels.mk)
+include build/kernels.mk
+
 # what each notebook's outputs depend on: training code decides results, analysis code only tables
 # and figures. A code file (build/code/NAME.txt, oymb/experiments/provenance.py) lists the code of
 # a lockstep job of some variants, as the results' fingerprint hashes it: the trainer's sources,

@@ -75,8 +75,13 @@ def variant_names(text: str) -> list[str]:
     return names
 
 
+def widths(text: str) -> tuple[int, ...]:
+    """Comma-separated positive integers: layer widths."""
+    return tuple(positive_int(w) for w in text.split(","))
+
+
 PARSERS = {"positive": positive_int, "count": non_negative_int, "number": number, "choice": str,
-           "names": variant_names}
+           "names": variant_names, "widths": widths}
 """How each kind of setting (``oymb.training.config.setting``) is read from the command line."""
 
 

@@ -8,6 +8,11 @@ kernels and a result's bytes do not depend on the machine (docs/design.md, "Repr
 Subprocesses inherit it; Ray workers get it through their runtime environment. A user may set
 ``OYMB_KERNELS=native`` to keep the libraries' own choice (faster); results then record it and
 are never taken for pinned ones.
+
+Run as a script (standard library only) it writes the settings as a makefile to include, so every
+process make starts is pinned from its first instruction, whatever it imports first::
+
+    python oymb/kernels.py build/kernels.mk
 """
 
 from __future__ import annotations
@@ -84,3 +89,12 @@ def cpu() -> dict:
     if "torch" in sys.modules:
         found["torch_capability"] = sys.modules["torch"].backends.cpu.get_cpu_capability()
     return found
+
+
+if __name__ == "__main__":
+    target = Path(sys.argv[1])
+    text = f"export {MODE} := {mode()}\n" + "".join(
+        f"export {name} := {value}\n" for name, value in (PINNED.items() if mode() == "pinned" else ()))
+    if not target.exists() or target.read_text() != text:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(text)

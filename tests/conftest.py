@@ -1,3 +1,4 @@
+import oymb  # noqa: F401, I001 (first: it fixes the float kernels before numpy and torch load)
 import fcntl
 import os
 from pathlib import Path

@@ -19,7 +19,7 @@ from oymb.analysis.report import (
 )
 from oymb.analysis.stats import KINDS, compare, holm, probability_of_improvement, runs_to_settle
 from oymb.core.variants import BASELINE, VARIANTS
-from oymb.envs.tasks import MULTI_GOAL_TASKS, PAPER_TASKS, TASKS
+from oymb.envs.tasks import BITFLIP_TASKS, MULTI_GOAL_TASKS, PAPER_TASKS, TASKS
 
 
 def test_final_successes_take_each_runs_last_episode():
@@ -53,7 +53,8 @@ def test_runs_to_settle_grow_with_the_spread_and_shrink_with_the_gap():
 
 
 def test_every_task_has_a_claim_of_a_known_kind():
-    assert set(CLAIMS) == set(TASKS) - set(MULTI_GOAL_TASKS)  # robo-multi is not the paper's
+    # robo-multi and BitFlipping are not the paper's
+    assert set(CLAIMS) == set(TASKS) - set(MULTI_GOAL_TASKS) - set(BITFLIP_TASKS)
     assert {claim.kind for claim in CLAIMS.values()} <= set(KINDS)
 
 

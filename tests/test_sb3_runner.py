@@ -43,8 +43,12 @@ def test_sac_trains_on_fetch_reach_with_both_buffers():
     (cell,) = load_study(ROOT / "studies" / "fetch.toml")
     small = {**cell.config.algo_kwargs, "buffer_size": 5000, "learning_starts": 100, "batch_size": 64}
     config = replace(cell.config, runs=1, timesteps=200, algo_kwargs=small)
-    rows, steps = train(config)
+    rows, steps, diagnostics = train(config)
     assert steps == 2 * 200 and set(rows.variant) == {"her", "oymb"}
     assert (rows.groupby("variant").episode.max() == 3).all()  # 50-step episodes
     oymb = rows[rows.variant == "oymb"].iloc[-1]
     assert oymb.batch_real + oymb.batch_relabelled + oymb.batch_rest == 64 and oymb.batch_relabelled > 0
+    # diagnostics at the end of each run; TD errors are DQN's only
+    assert list(diagnostics.variant) == ["her", "oymb"] and (diagnostics.timesteps == 200).all()
+    assert diagnostics.distinct_share.between(0, 1).all() and diagnostics.td_rest.isna().all()
+    assert diagnostics.real_pool.isna().tolist() == [True, False]  # HER keeps no success pools

@@ -12,7 +12,7 @@ import sys
 import pandas as pd
 from study_helpers import SB3_CELL, gunzipped, in_this_process, sb3_by_hand, study_file
 
-from oymb.experiments.result_files import csv_bytes
+from oymb.experiments.result_files import csv_bytes, read_diagnostics
 from oymb.experiments.study import load_study
 
 STUDY = (
@@ -30,8 +30,8 @@ def test_a_study_runs_lockstep_and_sb3_cells_on_embedded_ray_and_a_rerun_does_no
     command = [sys.executable, "-m", "oymb", "study", str(path), "--out", str(out), "--chunk-runs", "2"]
     first = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert first.returncode == 0, first.stderr
-    jobs = sorted(out.glob("jobs/*/*.csv.gz"))
-    assert jobs
+    jobs = sorted(p for p in out.glob("jobs/*/*.csv.gz") if ".diagnostics" not in p.name)
+    assert jobs and all(p.with_name(p.name.replace(".csv", ".diagnostics.csv")).exists() for p in jobs)
     def written():  # every file but the lock, which each run takes
         return {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.name != ".study.lock"}
 
@@ -41,7 +41,7 @@ def test_a_study_runs_lockstep_and_sb3_cells_on_embedded_ray_and_a_rerun_does_no
     cells = load_study(path)
     assert [cell.runner for cell in cells] == ["lockstep", "lockstep", "sb3"]
     # easy's two chunks per variant, one oymb job at lambda 0.5 (HER shared), one job per SB3 run
-    assert sorted(p.name for p in out.glob("jobs/robo-easy-*/*.csv.gz")) == [
+    assert sorted(p.name for p in out.glob("jobs/robo-easy-*/runs-????-????.csv.gz")) == [
         "runs-0000-0001.csv.gz"] * 3 + ["runs-0002-0002.csv.gz"] * 2
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
     for cell in cells:
@@ -50,7 +50,11 @@ def test_a_study_runs_lockstep_and_sb3_cells_on_embedded_ray_and_a_rerun_does_no
         assert made["study_file"]["sha256"] == digest  # the study file each result came from
     (sb3,) = (cell for cell in cells if cell.runner == "sb3")
     rows = pd.read_csv(out / sb3.name / f"{sb3.name}.csv.gz")
-    assert len(list(out.glob("jobs/DQN-*/*.csv.gz"))) == 2 * sb3.config.runs  # one job per run
+    assert len(list(out.glob("jobs/DQN-*/runs-????-????.csv.gz"))) == 2 * sb3.config.runs  # one job per run
+    for cell in cells:  # each cell's diagnostics, its jobs' together, verified with its rows
+        folder = out / cell.name
+        side = read_diagnostics(folder / f"{cell.name}.csv.gz", folder / f"{cell.name}.json")
+        assert side is not None and set(side.variant) == set(cell.config.variants)
     same = ["variant", "seed", "timesteps", "success"]
     assert rows[same].equals(sb3_by_hand(sb3)[same])
     assert (rows.cumulative_successes == rows.groupby(["variant", "run"]).success.cumsum()).all()

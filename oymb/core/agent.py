@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from oymb.core.buffer import Transitions
+from oymb.core.checks import LOSSES
 
 RELU_BACKWARD = torch.ops.aten.threshold_backward
 """ReLU's gradient: zero where the ReLU's output is <= 0 (much faster than a boolean mask)."""
@@ -133,7 +134,8 @@ class Update(NamedTuple):
     """What one update computed, before its Adam step."""
 
     loss: np.ndarray
-    """Each agent's loss: the (importance-weighted) mean of its squared TD errors."""
+    """Each agent's loss: the (importance-weighted) mean of its squared TD errors (or their Huber
+    losses)."""
     errors: np.ndarray
     """Each tuple's TD error, (agents, batch)."""
 
@@ -157,7 +159,14 @@ class DQNStack:
         gamma: float,
         low: np.ndarray,
         high: np.ndarray,
+        loss: str = "squared",
+        max_grad_norm: float | None = None,
     ):
+        """``loss``: one of ``LOSSES``; ``max_grad_norm``: each agent's gradient is clipped to this
+        norm before Adam's step, as ``torch.nn.utils.clip_grad_norm_`` clips one network's."""
+        if loss not in LOSSES:
+            raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
+        self.loss, self.max_grad_norm = loss, max_grad_norm
         sizes = [in_dim, *hidden, n_actions]
         stacked = [torch.stack(p) for p in zip(*(init_layers(sizes, s) for s in seeds))]
         shapes = [tuple(p.shape) for p in stacked]
@@ -268,9 +277,23 @@ class DQNStack:
                 grad_in = self._buffer(f"grad{layer}", layer_in.shape)
                 grad_out = torch.bmm(grad_out, both[w][online].transpose(1, 2), out=grad_in)
                 grad_out = RELU_BACKWARD.grad_input(grad_out, layer_in, 0, grad_input=grad_in)
+        if self.max_grad_norm is not None:
+            self._clip_gradients()
         self.optimizer.step()
+        if self.loss == "huber":
+            size = np.abs(error)
+            per_tuple = np.where(size < 1.0, np.float32(0.5) * error * error, size - np.float32(0.5))
+            return Update((per_tuple if weights is None else weights * per_tuple).mean(axis=1), error)
         weighted = error if weights is None else weights * error
         return Update(np.einsum("ij,ij->i", weighted, error) / batch_size, error)
+
+    def _clip_gradients(self) -> None:
+        """Scale each agent's gradient (all its layers together) to norm at most ``max_grad_norm``,
+        with ``clip_grad_norm_``'s coefficient max_norm / (norm + 1e-6), clamped at 1."""
+        squares = sum(g.reshape(g.shape[0], -1).pow(2).sum(dim=1) for g in self.grads)
+        coefficient = torch.clamp(self.max_grad_norm / (squares.sqrt() + 1e-6), max=1.0)
+        for g in self.grads:
+            g.mul_(coefficient.view(-1, *([1] * (g.dim() - 1))))
 
     def _td_error(self, q: np.ndarray, batch: Transitions, weights: np.ndarray | None = None
                   ) -> tuple[np.ndarray, torch.Tensor]:
@@ -292,6 +315,11 @@ class DQNStack:
         chosen = np.arange(k * batch_size) * self.n_actions + batch.action.reshape(-1)
         error = np.take(online.reshape(-1), chosen).reshape(k, batch_size) - td_target
         grad_out = np.zeros(online.shape, np.float32)
+        if self.loss == "huber":  # d/dx of the smooth L1 loss's mean: clip(x, -1, 1) / B
+            clipped = np.clip(error, -1.0, 1.0)
+            scaled = clipped if weights is None else weights * clipped
+            grad_out.reshape(-1)[chosen] = (scaled * np.float32(1.0 / batch_size)).reshape(-1)
+            return error, torch.from_numpy(grad_out)
         scaled = error if weights is None else weights * error
         grad_out.reshape(-1)[chosen] = (scaled * np.float32(2.0 / batch_size)).reshape(-1)
         return error, torch.from_numpy(grad_out)

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+LOSSES = ("squared", "huber")
+"""The lockstep DQN's TD losses: the paper's squared error, or the Huber (smooth L1) loss of
+Stable-Baselines3's DQN."""
+
 
 def check_counts(settings, positive: tuple[str, ...], non_negative: tuple[str, ...]) -> None:
     """Raise ``ValueError`` naming the first of ``settings``' fields ``positive`` that is not a

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import gymnasium as gym
 
+from oymb.envs.bitflip import BitFlipGoalEnv
 from oymb.envs.goal_envs import (
     GoalEnv,
     LunarLanderGentleGoalEnv,
@@ -61,6 +62,9 @@ class Task:
     dqn: DQNSettings = field(default_factory=DQNSettings)
 
 
+BITFLIP_SIZES = (8, 10, 12, 15, 18)
+"""The bit counts of the BitFlipping tasks (``bitflip-<n>``)."""
+
 TASKS: dict[str, Task] = {
     t.name: t
     for t in (
@@ -78,6 +82,9 @@ TASKS: dict[str, Task] = {
              0.65, 0.996, 0.01, ("pad",)),
         Task("robo-multi", "oymb/RoboMulti-v0", RoboGoalEnv, 300, 250, 5, 0.25, 1.0, 0.25,
              ("easy", "medium", "hard")),
+        # BitFlipping at the confirmatory SB3 cells' sizes: their 10,000 steps as whole episodes
+        *(Task(f"bitflip-{n}", f"oymb/BitFlip{n}-v0", BitFlipGoalEnv, n, 10_000 // n, 12, 0.25, 1.0,
+               0.25, ("ones",)) for n in BITFLIP_SIZES),
     )
 }
 
@@ -86,6 +93,9 @@ PAPER_TASKS: tuple[str, ...] = (
 )
 """The paper's five tasks (its Table 2); the other two are LunarLander under other success
 definitions (docs/design.md, "Three LunarLander successes")."""
+
+BITFLIP_TASKS: tuple[str, ...] = tuple(f"bitflip-{n}" for n in BITFLIP_SIZES)
+"""BitFlipping in lockstep, at the sizes the Stable-Baselines3 cells run it (``oymb.envs.bitflip``)."""
 
 MULTI_GOAL_TASKS: tuple[str, ...] = tuple(t.name for t in TASKS.values() if len(t.goals) > 1)
 """Tasks whose episodes draw their goal from several (the question of docs/design.md,
@@ -112,9 +122,22 @@ def make_goal_env(name: str, render_mode: str | None = None) -> GoalEnv:
     return task.wrapper(env)
 
 
+def goal_env_id(task: str) -> str:
+    """The gymnasium id of task ``task`` as a goal env (its wrapper and time limit included)."""
+    return f"oymb/{task}-goal-v0"
+
+
 def register_robo() -> None:
     """Register the Robo ids (``oymb/Robo*-v0``) with their goals and time limits from the task
-    table."""
+    table, and the BitFlipping ids (``oymb/BitFlip<n>-v0``)."""
+    for n in BITFLIP_SIZES:
+        if f"oymb/BitFlip{n}-v0" not in gym.registry:
+            gym.register(id=f"oymb/BitFlip{n}-v0", entry_point="oymb.envs.bitflip:BitFlipEnv",
+                         kwargs={"n_bits": n}, max_episode_steps=n)
+    for task in TASKS.values():  # every task as a goal env, for Stable-Baselines3 (goal_env_id)
+        if goal_env_id(task.name) not in gym.registry:
+            gym.register(id=goal_env_id(task.name), entry_point="oymb.envs.tasks:make_goal_env",
+                         kwargs={"name": task.name}, disable_env_checker=True)
     for task in TASKS.values():
         if task.env_id.startswith("oymb/Robo") and task.env_id not in gym.registry:
             goal = task.goals[0] if len(task.goals) == 1 else task.goals

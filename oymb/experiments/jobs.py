@@ -79,7 +79,8 @@ class Lockstep:
     def steps(self, frame: pd.DataFrame) -> int:
         return int(frame.steps.sum())
 
-    def train(self, config: ResolvedConfig) -> tuple[pd.DataFrame, int]:
+    def train(self, config: ResolvedConfig) -> tuple[pd.DataFrame, int, pd.DataFrame | None]:
+        """The job's rows, its agent-steps and its diagnostics (``oymb.training.instruments``)."""
         from oymb.training.trainer import LockstepTrainer
 
         trainer = LockstepTrainer(config)
@@ -87,7 +88,7 @@ class Lockstep:
             frame = trainer.run()
         finally:
             trainer.close()
-        return frame, self.steps(frame)
+        return frame, self.steps(frame), trainer.diagnostics_frame()
 
     def fingerprint(self, config) -> str:
         """The trainer's code and that of the job's own variants (``code_fingerprint``)."""
@@ -114,7 +115,8 @@ class SB3:
         """The settings of ``config``'s algorithm, env and variants at their defaults."""
         from dataclasses import fields
 
-        required = {f.name: getattr(config, f.name) for f in fields(config) if f.name in ("algo", "env", "timesteps", "zoo")}
+        required = {f.name: getattr(config, f.name) for f in fields(config)
+                    if f.name in ("algo", "env", "timesteps", "zoo")}
         return type(config)(**required, variants=config.variants).read_settings()
 
     def arm(self, config, variant: str):
@@ -136,7 +138,7 @@ class SB3:
         """The steps up to each run's last finished episode."""
         return int(frame.groupby(["variant", "run"]).timesteps.max().sum())
 
-    def train(self, config) -> tuple[pd.DataFrame, int]:
+    def train(self, config) -> tuple[pd.DataFrame, int, pd.DataFrame | None]:
         from oymb.experiments import sb3_runner
 
         return sb3_runner.train(config)
@@ -206,10 +208,10 @@ class Zoo(SB3):
     def steps(self, frame: pd.DataFrame) -> int:
         return int(frame[frame.phase == "train"].groupby(["variant", "run"]).timesteps.max().sum())
 
-    def train(self, config) -> tuple[pd.DataFrame, int]:
+    def train(self, config) -> tuple[pd.DataFrame, int, pd.DataFrame | None]:
         from oymb.experiments import zoo_runner
 
-        return zoo_runner.train(config)
+        return (*zoo_runner.train(config), None)
 
     def fingerprint(self, config) -> str:
         return sources_fingerprint("experiments.zoo_runner", ("stable-baselines3", "sb3-contrib", "rl_zoo3"),
@@ -320,11 +322,12 @@ def run_job(values: dict) -> dict:
     reset_peak_memory()
     started = time.monotonic()
     config = runner.from_dict(values)
-    frame, steps = runner.train(config)
+    frame, steps, diagnostics = runner.train(config)
     import ray
 
     node = ray.get_runtime_context().get_node_id() if ray.is_initialized() else "local"
-    return {"csv": csv_bytes(frame), "host": socket.gethostname(), "node": node,
+    return {"csv": csv_bytes(frame), "diagnostics": None if diagnostics is None else csv_bytes(diagnostics),
+            "host": socket.gethostname(), "node": node,
             "wall_time_s": round(time.monotonic() - started, 2), "agent_steps": steps,
             "peak_rss_mib": peak_memory_mib(),
             "code_fingerprint": runner.fingerprint(config), "kernels": kernel_settings(), "cpu": cpu()}

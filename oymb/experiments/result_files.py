@@ -69,19 +69,35 @@ def write_json(path: Path, payload: dict) -> None:
     atomic_write_text(path, json.dumps(payload, indent=2, sort_keys=True, default=str) + "\n")
 
 
-def write_result(csv: Path, meta: Path, frame: pd.DataFrame | bytes, payload: dict) -> None:
-    """The CSV (a frame, or CSV bytes), then its JSON (``payload`` plus the file's SHA-256). If
-    the JSON cannot be written the new CSV is removed again, so no CSV is left without it.
+def diagnostics_path(csv: Path) -> Path:
+    """Where the diagnostics of the results ``csv`` go: ``<name>.diagnostics.csv.gz`` beside it."""
+    csv = Path(csv)
+    return csv.with_name(csv.name.removesuffix(".gz").removesuffix(".csv") + ".diagnostics.csv.gz")
+
+
+def _encoded(csv: Path, frame: pd.DataFrame | bytes) -> bytes:
+    data = frame if isinstance(frame, bytes) else csv_bytes(frame)
+    return gzip.compress(data, compresslevel=9, mtime=0) if Path(csv).suffix == ".gz" else data
+
+
+def write_result(csv: Path, meta: Path, frame: pd.DataFrame | bytes, payload: dict,
+                 diagnostics: pd.DataFrame | bytes | None = None) -> None:
+    """The CSV (a frame, or CSV bytes), its diagnostics if any (``diagnostics_path``), then its
+    JSON (``payload`` plus the files' SHA-256). If the JSON cannot be written the new CSV is
+    removed again, so no CSV is left without it.
 
     A ``csv`` ending in ``.gz`` is gzip-compressed, with no timestamp so equal rows give equal
     bytes; pandas reads it as it is.
     """
-    data = frame if isinstance(frame, bytes) else csv_bytes(frame)
-    if Path(csv).suffix == ".gz":
-        data = gzip.compress(data, compresslevel=9, mtime=0)
+    extra = {}
+    if diagnostics is not None:
+        side = _encoded(diagnostics_path(csv), diagnostics)
+        atomic_write_bytes(diagnostics_path(csv), side)
+        extra["diagnostics_sha256"] = sha256_bytes(side)
+    data = _encoded(csv, frame)
     atomic_write_bytes(csv, data)
     try:
-        write_json(meta, {**payload, "csv_sha256": sha256_bytes(data)})
+        write_json(meta, {**payload, **extra, "csv_sha256": sha256_bytes(data)})
     except ResultError:
         csv.unlink(missing_ok=True)
         raise
@@ -99,9 +115,29 @@ def verified_csv(csv: Path, meta: Path) -> Path:
             f"{csv} does not match the SHA-256 recorded in {meta} (edited or damaged); "
             "restore it or train it again"
         )
+    side = json.loads(Path(meta).read_text()).get("diagnostics_sha256")
+    path = diagnostics_path(csv)
+    if side is not None and (not path.exists() or sha256_bytes(path.read_bytes()) != side):
+        raise ResultError(f"{path} is missing or does not match the SHA-256 recorded in {meta} "
+                          "(edited or damaged); restore it or train it again")
     return Path(csv)
 
 
 def read_verified_csv(csv: Path, meta: Path) -> pd.DataFrame:
     """The results in ``csv`` after checking them against ``meta``'s SHA-256."""
     return pd.read_csv(verified_csv(csv, meta))
+
+
+def read_diagnostics(csv: Path, meta: Path) -> pd.DataFrame | None:
+    """The diagnostics of the results ``csv`` (None if they have none), checked against ``meta``."""
+    expected = json.loads(Path(meta).read_text()).get("diagnostics_sha256")
+    if expected is None:
+        return None
+    path = diagnostics_path(csv)
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise ResultError(f"cannot read {path}: {e.strerror}") from None
+    if sha256_bytes(data) != expected:
+        raise ResultError(f"{path} does not match the SHA-256 recorded in {meta}")
+    return pd.read_csv(path)

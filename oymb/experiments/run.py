@@ -201,6 +201,6 @@ def _train_locked(config, out, checkpoint_every, progress, log_every, replace_st
         "peak_memory_mib": peak_memory_mib(),
         "agents": len(trainer.agents),
         "agent_steps": int(results["steps"].sum()),
-    })
+    }, trainer.diagnostics_frame())
     checkpoints.remove()
     return read_verified_csv(csv, meta)

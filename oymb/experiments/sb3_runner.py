@@ -68,6 +68,8 @@ class SB3Config:
     policy: str = "MultiInputPolicy"
     algo_kwargs: dict = field(default_factory=dict)
     """The algorithm's own arguments (learning rate, buffer size, ...)."""
+    diagnostics_every: int = 1000
+    """Steps per row of the diagnostics file (``DIAGNOSTICS``)."""
     first_run: int = 0
     """Index of the job's first run (a study splits a cell's runs into jobs itself)."""
 
@@ -96,7 +98,8 @@ class SB3Config:
         """Raise ``ValueError`` naming the first bad value and what is accepted."""
         if self.algo not in ALGOS:
             raise ValueError(f"algo must be one of {tuple(ALGOS)}, got {self.algo!r}")
-        check_counts(self, ("timesteps", "n_envs", "runs", "her_k"), ("seed", "first_run"))
+        check_counts(self, ("timesteps", "n_envs", "runs", "her_k", "diagnostics_every"),
+                     ("seed", "first_run"))
         names = self.variants
         if not names or set(names) - set(VARIANTS) or len(set(names)) < len(names):
             raise ValueError(f"variants must be a non-empty list drawn from {tuple(VARIANTS)} without "
@@ -129,10 +132,12 @@ class SB3Config:
         try:
             space = env.observation_space
             if not hasattr(space, "spaces") or not GOAL_KEYS <= set(space.spaces) or \
-                    not hasattr(env.unwrapped, "compute_reward"):
+                    not env.has_wrapper_attr("compute_reward"):
                 raise ValueError(f"env {self.env!r} is not a goal env (a Dict observation of "
                                  f"{', '.join(sorted(GOAL_KEYS))} and compute_reward)")
-            discrete = type(env.action_space).__name__ == "Discrete"
+            from gymnasium import spaces
+
+            discrete = isinstance(env.action_space, spaces.Discrete)
             if discrete != (ALGOS[self.algo] == "discrete"):
                 kind = "discrete" if discrete else "continuous"
                 raise ValueError(f"{self.algo} needs {ALGOS[self.algo]} actions; env {self.env!r} "
@@ -216,24 +221,128 @@ def buffer(config: SB3Config, variant: str) -> tuple[type, dict]:
     return counting(load(entry.sb3_buffer)), {**kwargs, **{k: getattr(config, k) for k in entry.sb3_settings}}
 
 
+DIAGNOSTICS = ["variant", "run", "timesteps", "samples", "distinct_share", "real_reuse_mean",
+               "real_reuse_max", "relabelled_reuse_mean", "relabelled_reuse_max", "real_pool",
+               "relabelled_pool", "valid",
+               "td_real", "td_relabelled", "td_rest"]
+"""Per window of ``diagnostics_every`` steps, as the lockstep diagnostics (``oymb.training.instruments``)
+over minibatches: the share of distinct stored transitions in a minibatch, draws per distinct
+transition of each success pool (OYMB only), the pools and the drawable transitions at its end,
+and, for DQN, the mean |TD error| of each part of the batch (computed before the update, from the
+networks the update uses)."""
+
+
 def counting(buffer_class: type) -> type:
     """``buffer_class`` that also counts the successful tuples of its minibatches (reward equal
     to that of reaching the goal exactly, ``compute_reward(g, g)``, the test ``OYMBReplayBuffer``
-    uses): how dense in successes HER's own batches are. It draws nothing, so every batch is
-    the one ``buffer_class`` draws."""
+    uses): how dense in successes HER's own batches are, and keeps its diagnostics (``DIAGNOSTICS``).
+    It draws nothing, so every batch is the one ``buffer_class`` draws."""
 
     class Counting(buffer_class):
+        model = None
+        """The algorithm whose networks the TD errors are computed with (set after it is built)."""
+
         def sample(self, batch_size, env=None):
+            self._stored = []
             samples = super().sample(batch_size, env)
             goals = samples.observations["desired_goal"].cpu().numpy()
             success = self.env.env_method("compute_reward", goals, goals, [{}] * len(goals), indices=[0])[0]
             rewards = samples.rewards.cpu().numpy().reshape(-1)
             self.drawn_successes = getattr(self, "drawn_successes", 0) + int((rewards == success).sum())
             self.drawn = getattr(self, "drawn", 0) + len(rewards)
+            self._diagnose(samples)
             return samples
+
+        def _get_real_samples(self, batch_indices, env_indices, env=None):
+            self._stored.append(np.asarray(batch_indices) * self.n_envs + np.asarray(env_indices))
+            return super()._get_real_samples(batch_indices, env_indices, env)
+
+        def _get_virtual_samples(self, batch_indices, env_indices, env=None):
+            self._stored.append(np.asarray(batch_indices) * self.n_envs + np.asarray(env_indices))
+            return super()._get_virtual_samples(batch_indices, env_indices, env)
+
+        def _diagnose(self, samples) -> None:
+            window = self.__dict__.setdefault("window", {"samples": 0, "distinct": 0.0, "real": [],
+                                                          "relabelled": [], "td": np.zeros(6)})
+            made = getattr(self, "last_composition", None)
+            pooled = getattr(self, "last_indices", {})
+            parts = {name: pooled[name][0] * self.n_envs + pooled[name][1] for name in ("real", "relabelled")
+                     if name in pooled}
+            every = np.concatenate([*self._stored, parts.get("relabelled", np.zeros(0, np.int64))])
+            window["samples"] += 1
+            window["distinct"] += len(np.unique(every)) / max(len(every), 1)
+            for name, flat in parts.items():
+                window[name].append(flat)
+            errors = self._td_errors(samples)
+            if errors is not None:
+                n_real = made.real if made is not None else 0
+                n_relabelled = made.relabelled if made is not None else 0
+                for k, part in enumerate((slice(0, n_real), slice(n_real, n_real + n_relabelled),
+                                          slice(n_real + n_relabelled, None))):
+                    window["td"][2 * k] += errors[part].sum()
+                    window["td"][2 * k + 1] += len(errors[part])
+
+        def _td_errors(self, samples) -> np.ndarray | None:
+            model = self.model
+            if model is None or not hasattr(model, "q_net_target"):
+                return None
+            import torch as th
+
+            with th.no_grad():
+                q = model.q_net(samples.observations).gather(1, samples.actions.long()).reshape(-1)
+                following = model.q_net_target(samples.next_observations).max(dim=1).values
+                kept = 1 - samples.dones.reshape(-1)
+                target = samples.rewards.reshape(-1) + kept * model.gamma * following
+            return (q - target).abs().cpu().numpy()
+
+        def diagnostics_row(self) -> dict:
+            """The window's row (and a fresh window)."""
+            window = self.__dict__.pop("window", {"samples": 0, "distinct": 0.0, "real": [], "relabelled": [],
+                                                  "td": np.zeros(6)})
+            row = {"samples": window["samples"],
+                   "distinct_share": window["distinct"] / window["samples"] if window["samples"] else np.nan}
+            for name in ("real", "relabelled"):
+                drawn = np.concatenate(window[name]) if window[name] else np.zeros(0, np.int64)
+                counts = np.unique(drawn, return_counts=True)[1]
+                row[f"{name}_reuse_mean"] = counts.mean() if len(counts) else np.nan
+                row[f"{name}_reuse_max"] = counts.max() if len(counts) else np.nan
+            real, relabelled = self.pool_sizes() if hasattr(self, "pool_sizes") else (np.nan, np.nan)
+            row |= {"real_pool": real, "relabelled_pool": relabelled,
+                    "valid": int((self.ep_length > 0).sum())}
+            td = window["td"]
+            row |= {f"td_{name}": td[2 * k] / td[2 * k + 1] if td[2 * k + 1] else np.nan
+                    for k, name in enumerate(("real", "relabelled", "rest"))}
+            return row
 
     Counting.__name__ = Counting.__qualname__ = buffer_class.__name__
     return Counting
+
+
+def diagnostics_recorder(every: int):
+    """An SB3 callback taking the buffer's diagnostics row every ``every`` steps (all environments
+    together) and at the end."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class DiagnosticsRecorder(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.rows: list[dict] = []
+            self.next = every
+
+        def _take(self) -> None:
+            self.rows.append({"timesteps": self.num_timesteps, **self.model.replay_buffer.diagnostics_row()})
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self.next:
+                self._take()
+                self.next += every
+            return True
+
+        def _on_training_end(self) -> None:
+            if not self.rows or self.rows[-1]["timesteps"] != self.num_timesteps:
+                self._take()
+
+    return DiagnosticsRecorder()
 
 
 def episode_recorder():
@@ -281,8 +390,9 @@ def train_run(config: SB3Config, variant: str, run: int) -> tuple[pd.DataFrame, 
         model = algo_class(config.algo)(
             config.policy, env, replay_buffer_class=buffer_class, replay_buffer_kwargs=buffer_kwargs,
             seed=config.seed + run, device="cpu", **config.algo_kwargs)
-        record = episode_recorder()
-        model.learn(total_timesteps=config.timesteps, callback=record)
+        model.replay_buffer.model = model
+        record, diagnosed = episode_recorder(), diagnostics_recorder(config.diagnostics_every)
+        model.learn(total_timesteps=config.timesteps, callback=[record, diagnosed])
     finally:
         env.close()
     rows = pd.DataFrame(record.rows, columns=["timesteps", "success", "batch_success", "lam",
@@ -292,11 +402,14 @@ def train_run(config: SB3Config, variant: str, run: int) -> tuple[pd.DataFrame, 
     rows.insert(0, "run", run)
     rows.insert(0, "variant", variant)
     rows.insert(6, "cumulative_successes", rows.success.cumsum())
-    return rows, int(model.num_timesteps)
+    diagnostics = pd.DataFrame([{"variant": variant, "run": run, **r} for r in diagnosed.rows],
+                               columns=DIAGNOSTICS)
+    return rows, int(model.num_timesteps), diagnostics
 
 
-def train(config: SB3Config) -> tuple[pd.DataFrame, int]:
-    """Every run of the job under each variant, variant after variant: the rows and the
-    environment steps taken."""
+def train(config: SB3Config) -> tuple[pd.DataFrame, int, pd.DataFrame]:
+    """Every run of the job under each variant, variant after variant: the rows, the environment
+    steps taken and the diagnostics (``DIAGNOSTICS``)."""
     runs = [train_run(config, variant, run) for variant in config.variants for run in config.run_indices]
-    return pd.concat([rows for rows, _ in runs], ignore_index=True), sum(steps for _, steps in runs)
+    return (pd.concat([rows for rows, _, _ in runs], ignore_index=True), sum(steps for _, steps, _ in runs),
+            pd.concat([d for _, _, d in runs], ignore_index=True))

@@ -36,7 +36,7 @@ from tqdm.auto import tqdm
 from oymb.experiments.jobs import RUNNERS, Job, identity, run_job, runner_of, same_job
 from oymb.experiments.lock import FolderLock
 from oymb.experiments.provenance import provenance
-from oymb.experiments.result_files import read_verified_csv, write_json, write_result
+from oymb.experiments.result_files import read_diagnostics, read_verified_csv, write_json, write_result
 
 CELL_KEYS = RUNNERS["lockstep"].keys
 """What a lockstep cell may set (every ``TrainConfig`` setting but ``first_run``); everything
@@ -334,7 +334,7 @@ def study_file(path: Path | str, overrides: dict | None = None) -> dict:
 def write_cell(out: Path, cell: Cell, jobs: dict[str, list[Job]], made_from: dict | None = None) -> None:
     """The cell's tidy CSV and JSON from its arms' finished jobs (only the runs it asks for);
     ``made_from``: the study file (``study_file``)."""
-    frames, made = [], []
+    frames, made, diagnostics = [], [], []
     for arm in cell.arms:
         for job in jobs[arm_name(arm)]:
             if job.config.first_run >= cell.config.runs:
@@ -342,16 +342,24 @@ def write_cell(out: Path, cell: Cell, jobs: dict[str, list[Job]], made_from: dic
             csv, meta = job_paths(out, job)
             frame = read_verified_csv(csv, meta)
             frames.append(frame[frame.run < cell.config.runs])
+            side = read_diagnostics(csv, meta)
+            diagnostics.append(None if side is None else side[side.run < cell.config.runs])
             saved = json.loads(meta.read_text())
             made.append({"arm": job.arm, "job": job.name, **{k: saved[k] for k in JOB_FACTS}})
     runner = runner_of(cell.config)
     frame = pd.concat(frames).sort_values(runner.sort, kind="stable")
     csv, meta = cell_paths(out, cell)
     csv.parent.mkdir(parents=True, exist_ok=True)
+    side = None
+    if diagnostics and all(d is not None for d in diagnostics):
+        side = pd.concat(diagnostics)
+        order = "episode" if "episode" in side.columns else "timesteps"
+        side = side.sort_values(["variant", "run", order], kind="stable")
+        side = side.reset_index(drop=True)
     write_result(csv, meta, frame.reset_index(drop=True), {
         **identity(cell.config), "provenance": provenance(), "jobs": made,
         "agent_steps": runner.steps(frame), **({"study_file": made_from} if made_from else {}),
-    })
+    }, side)
 
 
 def connect(address: str | None) -> None:
@@ -379,7 +387,8 @@ def run_study(path: Path | str, out: Path | str, address: str | None = None, chu
     if record:
         if overrides:
             raise StudyError("--record reads a registered record as it was made; it takes no --set")
-        return {cell.name: read_verified_csv(*cell_paths(Path(out), cell)) for cell in check_record(path, out)}
+        cells = check_record(path, out)
+        return {cell.name: read_verified_csv(*cell_paths(Path(out), cell)) for cell in cells}
     if not isinstance(chunk_runs, int) or chunk_runs <= 0:
         raise StudyError(f"--chunk-runs must be a positive integer, got {chunk_runs!r}")
     cells = load_study(path, overrides)
@@ -424,7 +433,10 @@ def run_jobs(out: Path, todo: list[Job], total: int, address: str | None, progre
                                  "environment was not this one")
             csv, meta = job_paths(out, job)
             csv.parent.mkdir(parents=True, exist_ok=True)
-            write_result(csv, meta, result.pop("csv"), {**made, **result})
+            if result["code_fingerprint"] != made["code_fingerprint"]:
+                raise StudyError(f"job {job.arm}/{job.name} ran other code than this process's (fingerprint "
+                                 f"{result['code_fingerprint']}, here {made['code_fingerprint']})")
+            write_result(csv, meta, result.pop("csv"), {**made, **result}, result.pop("diagnostics"))
             steps += result["agent_steps"]
             bar.update(1)
             bar.set_postfix(agent_steps_per_s=round(steps / (time.monotonic() - started)), refresh=False)

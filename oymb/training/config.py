@@ -17,7 +17,7 @@ from functools import cache
 import numpy as np
 
 from oymb.core.buffer import HER_SUCCESS, STRATEGIES
-from oymb.core.checks import check_counts
+from oymb.core.checks import LOSSES, check_counts
 from oymb.core.registry import TASK, all_options
 from oymb.core.schedules import EpsilonSchedule, MultiplicativeSchedule, Schedule
 from oymb.core.variants import DEFAULT_VARIANTS, VARIANTS, get_variant
@@ -69,6 +69,27 @@ class JobSettings:
     """Minibatch size; default from the task's DQN settings."""
     epsilon_horizon: float = setting(1.0, "number")
     """Fraction of the episodes over which epsilon anneals to its end value, in (0, 1]."""
+    epsilon_end: float | None = setting(None, "number")
+    """Epsilon's end value, in [0, 1]; default from the task's DQN settings."""
+    learning_rate: float | None = setting(None, "number")
+    """Adam's learning rate, > 0; default from the task's DQN settings."""
+    hidden: tuple[int, ...] | None = setting(None, "widths")
+    """Hidden layer widths of the Q-network; default from the task's DQN settings."""
+    target_update: int | None = setting(None, "positive")
+    """Copy the online network into the target network every this many of the agent's steps;
+    default: at the end of each episode (the paper's)."""
+    loss: str = setting("squared", "choice", LOSSES)
+    """The TD loss: squared (the paper's) or huber (smooth L1, Stable-Baselines3's DQN)."""
+    max_grad_norm: float | None = setting(None, "number")
+    """Clip each agent's gradient to this norm before Adam's step, > 0 (Stable-Baselines3's DQN:
+    10); default: no clipping."""
+    learning_starts: int = setting(0, "count")
+    """Steps each agent takes before its first update (the paper's: 0)."""
+    eval_every: int = setting(0, "count")
+    """Evaluate each agent greedily after every this many of its episodes, on its own separately
+    seeded environment (0: never); results in the diagnostics file."""
+    eval_episodes: int = setting(10, "positive")
+    """Greedy episodes per evaluation."""
     first_run: int = setting(0, "count", study=False)
     """Index of the job's first run: trains runs first_run .. first_run + runs - 1 (a study
     splits a cell's runs into jobs itself)."""
@@ -83,6 +104,9 @@ class JobSettings:
             "episodes": episodes,
             "variants": tuple(self.variants),
             "batch_size": self.batch_size if self.batch_size is not None else task.dqn.batch_size,
+            "epsilon_end": self.epsilon_end if self.epsilon_end is not None else task.dqn.epsilon_end,
+            "learning_rate": self.learning_rate if self.learning_rate is not None else task.dqn.learning_rate,
+            "hidden": tuple(self.hidden) if self.hidden is not None else task.dqn.hidden,
         }
         for option in SAMPLER_OPTIONS.values():
             if option.default == TASK and filled[option.name] is None:
@@ -142,7 +166,15 @@ class ResolvedConfig(TrainConfig):
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first bad value and what is accepted."""
         task = get_task(self.task)
-        check_counts(self, ("runs", "episodes", "capacity", "batch_size", "her_k"), ("seed", "first_run"))
+        check_counts(self, ("runs", "episodes", "capacity", "batch_size", "her_k", "eval_episodes"),
+                     ("seed", "first_run", "learning_starts", "eval_every"))
+        if self.target_update is not None:
+            check_counts(self, ("target_update",), ())
+        if not isinstance(self.hidden, tuple) or not self.hidden or not all(
+                isinstance(w, int) and not isinstance(w, bool) and w > 0 for w in self.hidden):
+            raise ValueError(f"hidden must be a non-empty list of positive integers, got {self.hidden!r}")
+        if self.loss not in LOSSES:
+            raise ValueError(f"loss must be one of {LOSSES}, got {self.loss!r}")
         if not isinstance(self.variants, tuple) or not self.variants:
             raise ValueError(f"variants must be a non-empty list of {tuple(VARIANTS)}, got {self.variants!r}")
         for name in self.variants:
@@ -153,9 +185,17 @@ class ResolvedConfig(TrainConfig):
         for name, accepted in (("her_strategy", STRATEGIES), ("her_success", HER_SUCCESS)):
             if getattr(self, name) not in accepted:
                 raise ValueError(f"{name} must be one of {accepted}, got {getattr(self, name)!r}")
-        value = self.epsilon_horizon
-        if not _is_number(value) or not math.isfinite(value):
-            raise ValueError(f"epsilon_horizon must be a finite number, got {value!r}")
+        for name, accepts, test in (("epsilon_horizon", None, None),
+                                    ("epsilon_end", "lie in [0, 1]", lambda v: 0 <= v <= 1),
+                                    ("learning_rate", "be > 0", lambda v: v > 0),
+                                    ("max_grad_norm", "be > 0", lambda v: v > 0)):
+            value = getattr(self, name)
+            if value is None and name == "max_grad_norm":
+                continue
+            if not _is_number(value) or not math.isfinite(value):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+            if test is not None and not test(value):
+                raise ValueError(f"{name} must {accepts}, got {value!r}")
         for option in SAMPLER_OPTIONS.values():
             option.validate(getattr(self, option.name))
         for name in self.variants:
@@ -178,7 +218,7 @@ class ResolvedConfig(TrainConfig):
 
     def epsilon_schedule(self) -> EpsilonSchedule:
         dqn = get_task(self.task).dqn
-        return EpsilonSchedule(dqn.epsilon_start, dqn.epsilon_end, self.episodes, self.epsilon_horizon)
+        return EpsilonSchedule(dqn.epsilon_start, self.epsilon_end, self.episodes, self.epsilon_horizon)
 
     def for_variant(self, variant: str) -> ResolvedConfig:
         """``variant``'s part of this job, with the sampler settings it does not read at their

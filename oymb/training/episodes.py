@@ -47,20 +47,27 @@ class EpisodeRecord:
         self.successes = np.zeros(n, np.int64)
         self.steps = np.zeros(n, np.int64)
         """Steps of each agent's running episode."""
+        self.updates = np.zeros(n, np.int64)
+        """Updates of each agent in its running episode (its steps once it learns)."""
         self.sums = np.zeros((n, len(self.step_means)))
         """Each agent's running sums of ``step_means``."""
         self.rows: list[dict] = []
 
-    def add_step(self, agents: slice | np.ndarray, per_step: np.ndarray) -> None:
-        """One step of ``agents``: ``per_step`` holds their ``step_means``, one row each."""
+    def stepped(self, agents: slice | np.ndarray) -> None:
+        """One step of ``agents``."""
         self.steps[agents] += 1
+
+    def add_step(self, agents: slice | np.ndarray, per_step: np.ndarray) -> None:
+        """One update of ``agents``: ``per_step`` holds their ``step_means``, one row each."""
+        self.updates[agents] += 1
         self.sums[agents] += per_step
 
     def finish(self, a: int, success: bool, epsilon: float, facts: dict, goal: int = 0) -> dict:
         """Close agent ``a``'s running episode, played at ``epsilon`` for goal number ``goal``;
         ``facts`` are its sampler's (``lam``, and ``beta`` if prioritised). Returns its row."""
         variant, run = self.agents[a]
-        steps, means = int(self.steps[a]), self.sums[a] / self.steps[a]
+        steps = int(self.steps[a])
+        means = self.sums[a] / self.updates[a] if self.updates[a] else np.full(len(self.sums[a]), np.nan)
         self.successes[a] += int(success)
         row = {
             "task": self.task,
@@ -82,7 +89,7 @@ class EpisodeRecord:
             row["goal"] = self.goals[goal]
         self.rows.append(row)
         self.episode[a] += 1
-        self.steps[a], self.sums[a] = 0, 0.0
+        self.steps[a], self.updates[a], self.sums[a] = 0, 0, 0.0
         return row
 
     def frame(self) -> pd.DataFrame:
@@ -93,12 +100,12 @@ class EpisodeRecord:
     def state_dict(self) -> dict:
         return {
             "episode": self.episode.copy(), "successes": self.successes.copy(),
-            "steps": self.steps.copy(), "sums": self.sums.copy(),
+            "steps": self.steps.copy(), "updates": self.updates.copy(), "sums": self.sums.copy(),
             "rows": {c: np.array([r[c] for r in self.rows]) for c in self.columns},
         }
 
     def load_state_dict(self, state: dict) -> None:
         self.episode[:], self.successes[:] = state["episode"], state["successes"]
-        self.steps[:], self.sums[:] = state["steps"], state["sums"]
+        self.steps[:], self.updates[:], self.sums[:] = state["steps"], state["updates"], state["sums"]
         columns = {c: state["rows"][c].tolist() for c in self.columns}
         self.rows = [dict(zip(self.columns, values)) for values in zip(*columns.values())]

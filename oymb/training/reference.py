@@ -117,6 +117,10 @@ def implemented(variant: str) -> Implemented:
     return IMPLEMENTED[variant]
 
 
+PAPER_DQN = {"target_update": None, "loss": "squared", "max_grad_norm": None, "learning_starts": 0}
+"""The DQN settings this loop implements at one value only: the paper's."""
+
+
 class ReferenceRun(NamedTuple):
     frame: pd.DataFrame
     """One row per episode, the lockstep trainer's columns."""
@@ -133,6 +137,10 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
     config = config.resolve()
     task = config.spec
     uses_box, prioritised, split = implemented(variant)
+    for name, paper in PAPER_DQN.items():
+        if getattr(config, name) != paper:
+            raise ValueError(f"the reference agent trains the paper's DQN only: {name} must be {paper!r}, "
+                             f"got {getattr(config, name)!r} (the lockstep trainer takes it)")
     seed = agent_seed(config.seed, run)
     env = make_goal_env(config.task)
     spaces = env.observation_space
@@ -141,9 +149,9 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
     n_actions = int(env.action_space.n)
     goal_set = env.goal_set()  # the task's real goals: one, or robo-multi's three
     many_goals = len(goal_set) > 1
-    q_network = QNetwork(low, high, task.dqn.hidden, n_actions, seed)
+    q_network = QNetwork(low, high, config.hidden, n_actions, seed)
     target_network = copy.deepcopy(q_network)
-    optimizer = torch.optim.Adam(q_network.parameters(), lr=task.dqn.learning_rate)
+    optimizer = torch.optim.Adam(q_network.parameters(), lr=config.learning_rate)
     memory = HerReplayMemory(env, 1, config.capacity, task.episode_length, config.her_strategy,
                              config.her_k, config.her_success)
     priorities = Priorities(config.capacity, config.per_alpha, config.per_eps)

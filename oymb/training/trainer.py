@@ -27,6 +27,7 @@ from oymb.training.divergence import DivergenceGuard
 from oymb.training.env_group import EnvGroup
 from oymb.training.episodes import EpisodeRecord
 from oymb.training.heap import HeapTrimmer
+from oymb.training.instruments import BatchDiagnostics, GreedyEvaluation
 
 
 class AgentStreams:
@@ -99,7 +100,7 @@ class SamplerGroups:
 class LockstepTrainer:
     """All runs and variants of one task, trained together; see the module docstring."""
 
-    COMPONENTS = ("dqn", "memory", "samplers", "streams", "record", "envs")
+    COMPONENTS = ("dqn", "memory", "samplers", "streams", "record", "envs", "diagnostics", "evaluation")
     """The parts whose ``state_dict`` makes up the trainer's."""
 
     def __init__(
@@ -130,11 +131,13 @@ class LockstepTrainer:
             seeds,
             obs_space.shape[0] + goal_space.shape[0],
             int(probe.action_space.n),
-            dqn.hidden,
-            dqn.learning_rate,
+            config.hidden,
+            config.learning_rate,
             dqn.gamma,
             np.concatenate([obs_space.low, goal_space.low]),
             np.concatenate([obs_space.high, goal_space.high]),
+            config.loss,
+            config.max_grad_norm,
         )
         self.epsilon = config.epsilon_schedule()
         self.samplers = SamplerGroups(config, len(runs), schedule)
@@ -144,6 +147,14 @@ class LockstepTrainer:
         self.record = EpisodeRecord(config.task, self.agents, self.samplers.prioritised, self.task.goals)
         self.guard = DivergenceGuard(config.task, self.agents)
         self.heap = HeapTrimmer()
+        self.diagnostics = BatchDiagnostics(self.agents, self.task.episode_length, config.batch_size,
+                                            dqn.gamma)
+        self.evaluation = (GreedyEvaluation(config.task, seeds, config.eval_episodes)
+                           if config.eval_every else None)
+        self.agent_steps = np.zeros(n, np.int64)
+        """Steps each agent has taken, over all its episodes."""
+        self.fresh = np.ones(n, bool)
+        """Whether each agent's next action is the first of an episode."""
         self.obs = np.zeros((n, obs_space.shape[0]), np.float32)
         self.goal = np.zeros((n, goal_space.shape[0]), np.float32)
         """Each agent's desired goal in its running episode."""
@@ -169,6 +180,7 @@ class LockstepTrainer:
     def _begin(self, a: int, obs: np.ndarray, achieved: np.ndarray, desired: np.ndarray) -> None:
         self.memory.start_episode(a, achieved)
         self.obs[a], self.goal[a] = obs, desired
+        self.fresh[a] = True
 
     def _act(self, agents: np.ndarray, uniforms: np.ndarray) -> np.ndarray:
         """Epsilon-greedy actions of ``agents``: agent ``agents[i]`` explores when
@@ -178,6 +190,10 @@ class LockstepTrainer:
         q = self.dqn.q_values(inputs)[agents, 0, :]
         episodes = self.record.episode[agents]
         self.guard.check("Q-value", q, agents, episodes)
+        starting = self.fresh[agents]
+        if starting.any():
+            self.diagnostics.started(agents[starting], q[starting])
+            self.fresh[agents] = False
         explore = uniforms[:, 0] < self.epsilon(episodes)
         random_action = np.floor(uniforms[:, 1] * q.shape[1]).astype(np.int64)
         return np.where(explore, random_action, q.argmax(axis=1))
@@ -189,7 +205,6 @@ class LockstepTrainer:
             return []
         # the agents' rows of per-agent arrays: a slice (no copies) while every agent runs
         sel = slice(None) if len(agents) == len(self.agents) else agents
-        batch_size = self.config.batch_size
         self.streams.draw(agents.tolist())
         uniforms = self.streams.uniforms[sel]
         actions = self._act(agents, uniforms)
@@ -200,11 +215,40 @@ class LockstepTrainer:
             agents, self.obs[sel], self.goal[sel], actions, out.reward, out.obs,
             out.terminated.astype(np.float32), out.achieved,
         )
+        self.agent_steps[sel] += 1
+        self.record.stepped(sel)
+        self.diagnostics.rewarded(agents, out.reward)
+        learning = self.agent_steps[sel] > self.config.learning_starts
+        if learning.all():
+            self._learn(agents, sel, uniforms)
+        elif learning.any():
+            self._learn(agents[learning], agents[learning], uniforms[learning])
+        self.obs[sel] = out.obs
+        done = agents[ended]
+        rows = [self._end_episode(a, success=r == 1.0) for a, r in zip(done, out.reward[ended])]
+        if self.config.target_update is not None:
+            due = agents[self.agent_steps[sel] % self.config.target_update == 0]
+            if len(due):
+                self.dqn.sync_target(due)
+        if len(done):
+            if self.config.target_update is None:
+                self.dqn.sync_target(done)
+            self.dqn.freeze(done[self.finished[done]])
+        for j, begun in out.restarted.items():
+            self._begin(int(agents[j]), *begun[:3])
+        self.heap.tick()
+        return rows
+
+    def _learn(self, agents: np.ndarray, sel, uniforms: np.ndarray) -> None:
+        """One update of ``agents`` (their rows ``sel`` of the per-agent arrays) from their
+        minibatches, drawn with ``uniforms``."""
+        batch_size = self.config.batch_size
         drawn = self.samplers.sample(self.memory, uniforms[:, 2:], agents)
         batch = self.memory.gather(drawn.indices, agents)
         loss, errors = self.dqn.update(batch, agents, drawn.weights)
         self.guard.check("loss", loss, agents, self.record.episode[agents])
         self.samplers.update_priorities(agents, drawn, errors)
+        self.diagnostics.updated(agents, drawn.indices, drawn.real, drawn.relabelled, errors)
         per_step = [loss, (batch.reward > 0).mean(axis=1), drawn.real / batch_size,
                     drawn.relabelled / batch_size]
         if drawn.weights is not None:
@@ -214,16 +258,14 @@ class LockstepTrainer:
             goal = goal_ids(batch.goal, self.goal_set)
             per_step.extend(((goal == g) & real).mean(axis=1) for g in range(len(self.goal_set)))
         self.record.add_step(sel, np.stack(per_step, axis=1))
-        self.obs[sel] = out.obs
-        done = agents[ended]
-        rows = [self._end_episode(a, success=r == 1.0) for a, r in zip(done, out.reward[ended])]
-        if len(done):
-            self.dqn.sync_target(done)
-            self.dqn.freeze(done[self.finished[done]])
-        for j, begun in out.restarted.items():
-            self._begin(int(agents[j]), *begun[:3])
-        self.heap.tick()
-        return rows
+
+    def _greedy(self, a: int):
+        """Agent ``a``'s greedy action for an observation and goal."""
+        def act(obs, goal):
+            inputs = np.zeros((self.dqn.n_agents, 1, len(obs) + len(goal)), np.float32)
+            inputs[a, 0] = np.concatenate([obs, goal])
+            return int(self.dqn.q_values(inputs)[a, 0].argmax())
+        return act
 
     def _end_episode(self, a: int, success: bool) -> dict:
         self.memory.end_episode(a, self.streams.rngs[a])
@@ -232,6 +274,10 @@ class LockstepTrainer:
         goal = int(goal_ids(self.goal[a], self.goal_set)) if self.record.goals else 0
         row = self.record.finish(a, success, float(self.epsilon(episode)), sampler.facts(a), goal)
         sampler.end_episode(a, int(self.record.episode[a]))
+        every = self.config.eval_every
+        evaluation = (self.evaluation.evaluate(a, self._greedy(a), float(self.task.dqn.gamma))
+                      if every and self.record.episode[a] % every == 0 else None)
+        self.diagnostics.finish(a, int(episode), self.memory, evaluation)
         return row
 
     def run(self, after_step: Callable[[list[dict]], None] | None = None) -> pd.DataFrame:
@@ -246,16 +292,24 @@ class LockstepTrainer:
     def close(self) -> None:
         """Close the agents' environments."""
         self.envs.close()
+        if self.evaluation is not None:
+            self.evaluation.close()
 
     def results(self) -> pd.DataFrame:
         """One row per (variant, run, episode) finished so far, in that order."""
         return self.record.frame()
 
+    def diagnostics_frame(self) -> pd.DataFrame:
+        """The diagnostics' row of every episode finished so far, in the results' order."""
+        return self.diagnostics.frame()
+
     def state_dict(self, memory_since: np.ndarray | None = None) -> dict:
         """Every component's state, except the memory rows before ``memory_since`` (see
         :meth:`HerReplayMemory.state_dict`)."""
-        state = {name: getattr(self, name).state_dict() for name in self.COMPONENTS if name != "memory"}
-        return {**state, "memory": self.memory.state_dict(memory_since), "obs": self.obs.copy()}
+        state = {name: getattr(self, name).state_dict() for name in self.COMPONENTS
+                 if name != "memory" and getattr(self, name) is not None}
+        return {**state, "memory": self.memory.state_dict(memory_since), "obs": self.obs.copy(),
+                "agent_steps": self.agent_steps.copy(), "fresh": self.fresh.copy()}
 
     def load_state_dicts(self, states: list[dict]) -> None:
         """Continue from saved states (a full one, then incremental ones), replaying each
@@ -263,8 +317,9 @@ class LockstepTrainer:
         last = states[-1]
         self.memory.load_state_dicts([s["memory"] for s in states])
         for name in self.COMPONENTS:
-            if name not in ("memory", "envs"):
+            if name not in ("memory", "envs") and getattr(self, name) is not None:
                 getattr(self, name).load_state_dict(last[name])
+        self.agent_steps[:], self.fresh[:] = last["agent_steps"], last["fresh"]
         for a, obs in self.envs.load_state_dict(last["envs"]).items():
             if not np.array_equal(obs, last["obs"][a]):
                 raise RuntimeError(f"replaying agent {a}'s episode did not reproduce its state")
