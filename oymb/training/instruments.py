@@ -38,10 +38,11 @@ class BatchDiagnostics:
         self.agents, self.gamma = agents, gamma
         self.slots = np.zeros((n, episode_length, batch), np.int64)
         """The slots each agent drew at each update of its running episode."""
-        self.parts = np.zeros((n, episode_length, batch), np.int8)
+        self.cuts = np.zeros((n, episode_length, 2), np.int64)
+        """Where each of those minibatches' real part ends, and its relabelled part."""
         self.updates = np.zeros(n, np.int64)
-        self.sums = np.zeros((n, 7))
-        """distinct share, |TD| and count of the real, relabelled and rest parts."""
+        self.sums = np.zeros((n, 6))
+        """The |TD| sum and count of the real, relabelled and rest parts."""
         self.q_start = np.full(n, np.nan)
         self.discount = np.ones(n)
         self.ret = np.zeros(n)
@@ -55,21 +56,17 @@ class BatchDiagnostics:
                 n_relabelled: np.ndarray, errors: np.ndarray) -> None:
         """One update of ``agents`` on the slots ``indices`` (their parts by ``n_real`` and
         ``n_relabelled``) with TD errors ``errors``."""
-        position = np.arange(indices.shape[1])[None, :]
-        part = np.where(position < n_real[:, None], REAL_PART,
-                        np.where(position < (n_real + n_relabelled)[:, None], RELABELLED_PART, REST_PART))
         t = self.updates[agents]
         self.slots[agents, t] = indices
-        self.parts[agents, t] = part
+        self.cuts[agents, t, 0] = n_real
+        self.cuts[agents, t, 1] = ends = n_real + n_relabelled
         self.updates[agents] += 1
-        ordered = np.sort(indices, axis=1)
-        distinct = 1 + (ordered[:, 1:] != ordered[:, :-1]).sum(axis=1)
-        size = np.abs(errors)
-        sums = [distinct / indices.shape[1]]
-        for p in (REAL_PART, RELABELLED_PART, REST_PART):
-            mask = part == p
-            sums += [(size * mask).sum(axis=1), mask.sum(axis=1)]
-        self.sums[agents] += np.stack(sums, axis=1)
+        running = np.cumsum(np.abs(errors), axis=1)  # |TD| summed up to each position
+        rows = np.arange(len(indices))
+        real = np.where(n_real > 0, running[rows, n_real - 1], 0.0)
+        upto = np.where(ends > 0, running[rows, ends - 1], 0.0)
+        self.sums[agents] += np.stack([real, n_real, upto - real, n_relabelled, running[:, -1] - upto,
+                                       indices.shape[1] - ends], axis=1)
 
     def rewarded(self, agents: np.ndarray, reward: np.ndarray) -> None:
         self.ret[agents] += self.discount[agents] * reward
@@ -78,16 +75,23 @@ class BatchDiagnostics:
     def finish(self, a: int, episode: int, memory, evaluation: tuple[float, float] | None) -> None:
         """Agent ``a``'s episode ``episode`` ended: its row, and a fresh start."""
         n = int(self.updates[a])
-        slots, parts = self.slots[a, :n].reshape(-1), self.parts[a, :n].reshape(-1)
+        slots = self.slots[a, :n].reshape(-1)
+        position = np.arange(self.slots.shape[2])[None, :]
+        ends = self.cuts[a, :n]
+        parts = np.where(position < ends[:, :1], REAL_PART,
+                         np.where(position < ends[:, 1:], RELABELLED_PART, REST_PART)).reshape(-1)
         reuse = []
         for p in (REAL_PART, RELABELLED_PART):
             drawn = slots[parts == p]
             counts = np.unique(drawn, return_counts=True)[1] if len(drawn) else np.zeros(0)
             reuse += [counts.mean(), counts.max()] if len(counts) else [np.nan, np.nan]
         s = self.sums[a]
-        td = [s[1 + 2 * k] / s[2 + 2 * k] if s[2 + 2 * k] else np.nan for k in range(3)]
+        td = [s[2 * k] / s[2 * k + 1] if s[2 * k + 1] else np.nan for k in range(3)]
+        ordered = np.sort(self.slots[a, :n], axis=1)
+        kinds = 1 + (ordered[:, 1:] != ordered[:, :-1]).sum(axis=1)
+        distinct = kinds.mean() / self.slots.shape[2] if n else np.nan
         variant, run = self.agents[a]
-        self.rows.append([variant, run, episode, n, s[0] / n if n else np.nan, *reuse,
+        self.rows.append([variant, run, episode, n, distinct, *reuse,
                           int(memory.count[REAL][a]), int(memory.count[HER][a]), int(memory.size[a]),
                           *td, float(self.q_start[a]), float(self.ret[a]),
                           *(evaluation if evaluation is not None else (np.nan, np.nan))])
@@ -100,14 +104,14 @@ class BatchDiagnostics:
 
     def state_dict(self) -> dict:
         rows = self.frame() if self.rows else pd.DataFrame(columns=COLUMNS)
-        return {"slots": self.slots.copy(), "parts": self.parts.copy(), "updates": self.updates.copy(),
+        return {"slots": self.slots.copy(), "cuts": self.cuts.copy(), "updates": self.updates.copy(),
                 "sums": self.sums.copy(), "q_start": self.q_start.copy(), "discount": self.discount.copy(),
                 "ret": self.ret.copy(),
                 "variants": np.array(rows.variant.tolist(), dtype=str),
                 "values": rows.drop(columns="variant").to_numpy(np.float64)}
 
     def load_state_dict(self, state: dict) -> None:
-        for name in ("slots", "parts", "updates", "sums", "q_start", "discount", "ret"):
+        for name in ("slots", "cuts", "updates", "sums", "q_start", "discount", "ret"):
             getattr(self, name)[:] = state[name]
         self.rows = []
         integer = {"run", "episode", "updates", "real_pool", "relabelled_pool", "memory_size"}
