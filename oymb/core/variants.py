@@ -30,3 +30,19 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in ENTRIES}
 def get_variant(name: str) -> Variant:
     """The variant called ``name``; an unknown name raises ``ValueError`` listing the valid ones."""
     return lookup(VARIANTS, name)
+
+
+def register(variant: Variant) -> None:
+    """Add ``variant`` to the registry at run time (a sampler of one's own package or notebook,
+    reading settings that are declared already; a new setting needs an entry in ``ENTRIES``)."""
+    if variant.name in VARIANTS:
+        raise ValueError(f"variant {variant.name!r} is registered already")
+    unknown = [o.name for o in variant.options if o.name not in _declared()]
+    if unknown:
+        raise ValueError(f"variant {variant.name!r} declares setting {unknown[0]!r}, which no entry of "
+                         "oymb/core/variants.py declares: add its entry there")
+    VARIANTS[variant.name] = variant
+
+
+def _declared() -> set[str]:
+    return {o.name for v in ENTRIES for o in v.options}

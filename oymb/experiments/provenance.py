@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ast
 import hashlib
+import importlib.util
 import os
 import platform
 import subprocess
@@ -101,16 +102,25 @@ def code_parts(root: str, variants: tuple[str, ...] | None = None, field: str = 
     but the registry's file, and for each of ``variants`` (default: all registered) its entry and
     the sources of the module its ``field`` names."""
     entries = registry_entries()
-    unknown = [v for v in variants or () if v not in entries]
+    live = getattr(sys.modules.get(f"oymb.{REGISTRY}"), "VARIANTS", {})  # and those registered at run time
+    unknown = [v for v in variants or () if v not in entries and v not in live]
     if unknown:
         raise ValueError(f"unknown variant {unknown[0]!r}; expected one of: {', '.join(entries)}")
-    chosen = [(name, entries[name]) for name in (variants if variants is not None else entries)]
-    sources = set(module_sources(root))
-    for _, entry in chosen:
-        module = entry_module(entry, field)
-        sources.update(module_sources(module) if module else ())
+    sources, texts = set(module_sources(root)), []
+    for name in (variants if variants is not None else entries):
+        if name in entries:
+            module = entry_module(entries[name], field)
+            sources.update(module_sources(module) if module else ())
+            texts.append(ast.unparse(entries[name]))
+        else:  # registered at run time: its entry as it is, and its module's own file
+            entry = live[name]
+            texts.append(repr(entry))
+            point = getattr(entry, field)
+            if point:
+                origin = importlib.util.find_spec(point.partition(":")[0]).origin
+                sources.add(Path(origin))
     sources.discard(_source(REGISTRY))
-    return sorted(sources), [ast.unparse(entry) for _, entry in chosen]
+    return sorted(sources), texts
 
 
 def training_sources(variants: tuple[str, ...] | None = None) -> list[Path]:
@@ -124,7 +134,8 @@ def sources_fingerprint(root: str, packages: tuple[str, ...] = (), variants: tup
     digest = hashlib.sha256()
     sources, entries = code_parts(root, variants, field)
     for source in sources:
-        digest.update(source.relative_to(PACKAGE_DIR).as_posix().encode())
+        inside = source.is_relative_to(PACKAGE_DIR)  # a run-time plugin's module: its file name
+        digest.update((source.relative_to(PACKAGE_DIR).as_posix() if inside else source.name).encode())
         digest.update(source.read_bytes())
     for entry in entries:
         digest.update(entry.encode())
