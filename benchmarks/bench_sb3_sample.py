@@ -8,7 +8,7 @@ handed the same arrays. Batches of 256, lambda 0.25, on the CPU with one torch t
 blocks of the two alternate and the ratio is the median of the per-block ratios: this
 machine's speed drifts by tens of percent within minutes. The fill matters: HerReplayBuffer
 finds its stored episodes by scanning every slot, OYMBReplayBuffer keeps its pools as episodes end.
-Goal: OYMB within 1.3x of HerReplayBuffer at 1M slots, full and nearly empty. Takes about a minute.
+Goal: OYMB within 1.2x of HerReplayBuffer at 1M slots, full and nearly empty. Takes about a minute.
 Run: python benchmarks/bench_sb3_sample.py  (--help for the sizes and the block counts)
 """
 
@@ -29,7 +29,7 @@ N_BITS = 16
 """Bits, and steps per episode (so episodes tile the buffer exactly: no partial episode)."""
 GOAL_RATE = 0.1
 BATCH = 256
-GOAL = 1.3
+GOAL = 1.2
 
 
 def filled(size: int, stored: int | None = None, seed: int = 0) -> tuple[HerReplayBuffer, OYMBReplayBuffer]:
