@@ -78,6 +78,7 @@ bench: setup
 	$(PY) benchmarks/bench_samplers.py
 	$(PY) benchmarks/bench_sb3_sample.py
 	$(PY) benchmarks/bench_kernels.py
+	$(PY) benchmarks/bench_diagnostics.py
 
 # Notebook jobs are decided by content, not by file times (docs/design.md, "Make and results"):
 # job(ROOT, NAME, NOTEBOOK, SOURCES, WRITES, PARAMETERS, AFTER) makes ROOT/notebooks/NAME.ipynb by

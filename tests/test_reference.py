@@ -41,6 +41,8 @@ AGREEMENT_CASES = [
     ("lunarlander", 4, "oymb", "final", 0),
     ("robo-multi", 8, "oymb", "final", 0),
     ("robo-multi", 8, "oymb-goals", "future", 20),  # real successes of two goals: a split
+    ("robo-medium", 3, "oymb-real", "final", 0),
+    ("robo-hard", 2, "oymb-her", "future", 0),
 ]
 PRIORITISED_CASES = [
     ("robo-medium", 1, "per", "final"),
@@ -54,6 +56,8 @@ RESUME_CASES = {  # each variant's byte-identical resume: (test file, test)
     "oymb-per": ("test_per.py", "test_a_per_job_resumed_from_its_checkpoint_chain_gives_the_same_rows"),
     "oymb-goals": ("test_multi_goal.py",
                    "test_a_robo_multi_job_resumed_from_its_checkpoint_chain_gives_the_same_rows"),
+    "oymb-real": ("test_one_pool.py", "test_oymb_real_and_oymb_her_train_and_resume_to_the_same_rows"),
+    "oymb-her": ("test_one_pool.py", "test_oymb_real_and_oymb_her_train_and_resume_to_the_same_rows"),
 }
 
 
@@ -100,6 +104,38 @@ def test_reference_agent_and_lockstep_trainer_agree(task, episodes, variant, str
     if variant == "oymb-goals":
         assert (frame.real_fraction_medium > 0).any()
     np.testing.assert_allclose(reference.frame.loss, frame.loss, rtol=1e-4)
+
+
+DQN_SETTING_CASES = [  # each setting that moves the lockstep DQN towards SB3's, one at a time
+    {"target_update": 40},
+    {"target_update": 40, "target_tau": 0.5},
+    {"target_tau": 0.25},
+    {"loss": "huber"},
+    {"max_grad_norm": 0.5},
+    {"learning_starts": 120},
+    {"learning_rate": 5e-4},
+    {"hidden": (64, 64)},
+    {"epsilon_end": 0.2, "epsilon_horizon": 0.5},
+    {"loss": "huber", "max_grad_norm": 10.0, "target_update": 50, "learning_starts": 60},
+]
+
+
+@pytest.mark.parametrize("changes", DQN_SETTING_CASES,
+                         ids=lambda c: ",".join(f"{k}={v}" for k, v in c.items()))
+def test_reference_agent_and_lockstep_trainer_agree_under_each_dqn_setting(changes):
+    config = TrainConfig("robo-medium", runs=1, episodes=3, variants=("oymb",), **changes)
+    reference = train_reference(config, variant="oymb")
+    trainer, frame, actions, losses = lockstep_trace(config)
+    assert reference.actions == actions
+    np.testing.assert_allclose(reference.losses, losses, rtol=1e-4, atol=1e-7)
+    layers = reference.network.layers
+    ours = [t for layer in layers for t in (layer.weight.detach().T, layer.bias.detach()[None])]
+    for theirs, mine in zip(trainer.dqn.params, ours):
+        torch.testing.assert_close(theirs[0], mine, rtol=1e-4, atol=2e-6)
+    exact = [c for c in frame.columns if c != "loss"]
+    pd.testing.assert_frame_equal(reference.frame[exact], frame[exact], check_dtype=False)
+    if changes.get("learning_starts"):
+        assert len(losses) == int(frame.steps.sum()) - changes["learning_starts"]
 
 
 @pytest.mark.parametrize("task,episodes,variant,strategy", PRIORITISED_CASES)

@@ -333,11 +333,15 @@ class DQNStack:
         torch.cat([next_obs, goal], dim=-1, out=stacked[TARGET])
         return stacked.numpy().reshape(-1, *stacked.shape[2:])
 
-    def sync_target(self, agents: np.ndarray) -> None:
-        """Copy the online weights of ``agents`` into their target networks."""
+    def sync_target(self, agents: np.ndarray, tau: float = 1.0) -> None:
+        """Move the target networks of ``agents`` to their online weights: a copy at ``tau`` 1,
+        else Polyak's average tau * online + (1 - tau) * target (Stable-Baselines3's ``tau``)."""
         index = torch.from_numpy(np.asarray(agents, np.int64))
         for target, online in zip(self.target, self.params):
-            target[index] = online[index]
+            if tau == 1.0:
+                target[index] = online[index]
+            else:
+                target[index] = tau * online[index] + (1.0 - tau) * target[index]
 
     def freeze(self, agents: np.ndarray) -> None:
         """Stop Adam moving the online weights of ``agents`` (they get zero gradients from now

@@ -19,6 +19,12 @@ ENTRIES = (
     Variant("per", "HER + PER", "oymb.core.samplers.per:PrioritisedSampler"),
     Variant("oymb-per", "HER + OYMB + PER", "oymb.core.samplers.oymb_per:OYMBPrioritisedSampler"),
     Variant("oymb-goals", "HER + OYMB per goal", "oymb.core.samplers.oymb_goals:OYMBGoalsSampler"),
+    Variant("oymb-real", "HER + OYMB, real pool only", "oymb.core.samplers.oymb_real:OYMBRealSampler",
+            sb3_buffer="oymb.integrations.sb3_pools:OYMBRealReplayBuffer",
+            sb3_settings=("lam", "delta", "lam_limit", "real_split")),
+    Variant("oymb-her", "HER + OYMB, relabelled pool only", "oymb.core.samplers.oymb_her:OYMBHerSampler",
+            sb3_buffer="oymb.integrations.sb3_pools:OYMBHerReplayBuffer",
+            sb3_settings=("lam", "delta", "lam_limit")),
 )
 DEFAULT_VARIANTS = ("her", "oymb")
 BASELINE = "her"

@@ -70,6 +70,11 @@ class SB3Config:
     """The algorithm's own arguments (learning rate, buffer size, ...)."""
     diagnostics_every: int = 1000
     """Steps per row of the diagnostics file (``DIAGNOSTICS``)."""
+    eval_every: int = 0
+    """Evaluate the greedy policy every this many steps (all environments together; 0: never), on
+    an environment of its own, seeded apart from training's; in the diagnostics file."""
+    eval_episodes: int = 10
+    """Greedy episodes per evaluation."""
     first_run: int = 0
     """Index of the job's first run (a study splits a cell's runs into jobs itself)."""
 
@@ -98,8 +103,8 @@ class SB3Config:
         """Raise ``ValueError`` naming the first bad value and what is accepted."""
         if self.algo not in ALGOS:
             raise ValueError(f"algo must be one of {tuple(ALGOS)}, got {self.algo!r}")
-        check_counts(self, ("timesteps", "n_envs", "runs", "her_k", "diagnostics_every"),
-                     ("seed", "first_run"))
+        check_counts(self, ("timesteps", "n_envs", "runs", "her_k", "diagnostics_every", "eval_episodes"),
+                     ("seed", "first_run", "eval_every"))
         names = self.variants
         if not names or set(names) - set(VARIANTS) or len(set(names)) < len(names):
             raise ValueError(f"variants must be a non-empty list drawn from {tuple(VARIANTS)} without "
@@ -202,6 +207,11 @@ def make_env(config: SB3Config):
         from stable_baselines3.common.envs import BitFlippingEnv
 
         return BitFlippingEnv(**config.env_kwargs)
+    from oymb.envs.tasks import TASKS, goal_env_id
+
+    as_task = {t.env_id: goal_env_id(t.name) for t in TASKS.values() if t.env_id.startswith("oymb/")}
+    if config.env in as_task:  # a project env: as the lockstep trainer runs it, a goal env
+        return gym.make(as_task[config.env], **config.env_kwargs)
     if config.env not in gym.registry:
         for module in ENV_MODULES:
             try:
@@ -224,12 +234,13 @@ def buffer(config: SB3Config, variant: str) -> tuple[type, dict]:
 DIAGNOSTICS = ["variant", "run", "timesteps", "samples", "distinct_share", "real_reuse_mean",
                "real_reuse_max", "relabelled_reuse_mean", "relabelled_reuse_max", "real_pool",
                "relabelled_pool", "valid",
-               "td_real", "td_relabelled", "td_rest"]
+               "td_real", "td_relabelled", "td_rest", "eval_success", "eval_return"]
 """Per window of ``diagnostics_every`` steps, as the lockstep diagnostics (``oymb.training.instruments``)
 over minibatches: the share of distinct stored transitions in a minibatch, draws per distinct
 transition of each success pool (OYMB only), the pools and the drawable transitions at its end,
 and, for DQN, the mean |TD error| of each part of the batch (computed before the update, from the
-networks the update uses)."""
+networks the update uses); and with ``eval_every``, at the windows that end on an evaluation, the
+greedy policy's success rate and mean return."""
 
 
 def counting(buffer_class: type) -> type:
@@ -318,22 +329,57 @@ def counting(buffer_class: type) -> type:
     return Counting
 
 
-def diagnostics_recorder(every: int):
+EVAL_SEED = 1_000_003
+"""The evaluation env of run i is seeded ``seed + i + EVAL_SEED``, apart from every training seed."""
+
+
+def greedy_evaluation(config: SB3Config, run: int):
+    """``evaluate(model)``: the greedy policy on an environment of its own (one, seeded once, then
+    played on), over ``eval_episodes`` episodes: success rate (``is_success`` at each episode's end)
+    and mean return. It draws from no training stream: a run's rows are the same with it on or off."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    env = DummyVecEnv([lambda: Monitor(make_env(config))])
+    env.seed(config.seed + run + EVAL_SEED)
+
+    def evaluate(model) -> tuple[float, float]:
+        ended = []
+
+        def note(local, _):
+            if local["done"]:
+                ended.append(bool(local["info"].get("is_success", False)))
+
+        returns, _ = evaluate_policy(model, env, config.eval_episodes, deterministic=True,
+                                     return_episode_rewards=True, callback=note)
+        return float(np.mean(ended[: config.eval_episodes])), float(np.mean(returns))
+
+    return evaluate
+
+
+def diagnostics_recorder(every: int, evaluate=None, eval_every: int = 0):
     """An SB3 callback taking the buffer's diagnostics row every ``every`` steps (all environments
-    together) and at the end."""
+    together) and at the end; with ``evaluate`` (the model -> (success rate, mean return)), an
+    evaluation every ``eval_every`` steps, which ends a window."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class DiagnosticsRecorder(BaseCallback):
         def __init__(self):
             super().__init__()
             self.rows: list[dict] = []
-            self.next = every
+            self.next, self.next_eval = every, eval_every or None
 
-        def _take(self) -> None:
-            self.rows.append({"timesteps": self.num_timesteps, **self.model.replay_buffer.diagnostics_row()})
+        def _take(self, evaluation=(np.nan, np.nan)) -> None:
+            self.rows.append({"timesteps": self.num_timesteps, **self.model.replay_buffer.diagnostics_row(),
+                              "eval_success": evaluation[0], "eval_return": evaluation[1]})
 
         def _on_step(self) -> bool:
-            if self.num_timesteps >= self.next:
+            if self.next_eval is not None and self.num_timesteps >= self.next_eval:
+                self._take(evaluate(self.model))
+                self.next_eval += eval_every
+                self.next = self.num_timesteps + every
+            elif self.num_timesteps >= self.next:
                 self._take()
                 self.next += every
             return True
@@ -391,7 +437,9 @@ def train_run(config: SB3Config, variant: str, run: int) -> tuple[pd.DataFrame, 
             config.policy, env, replay_buffer_class=buffer_class, replay_buffer_kwargs=buffer_kwargs,
             seed=config.seed + run, device="cpu", **config.algo_kwargs)
         model.replay_buffer.model = model
-        record, diagnosed = episode_recorder(), diagnostics_recorder(config.diagnostics_every)
+        evaluate = greedy_evaluation(config, run) if config.eval_every else None
+        record = episode_recorder()
+        diagnosed = diagnostics_recorder(config.diagnostics_every, evaluate, config.eval_every)
         model.learn(total_timesteps=config.timesteps, callback=[record, diagnosed])
     finally:
         env.close()

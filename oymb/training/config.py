@@ -78,6 +78,9 @@ class JobSettings:
     target_update: int | None = setting(None, "positive")
     """Copy the online network into the target network every this many of the agent's steps;
     default: at the end of each episode (the paper's)."""
+    target_tau: float = setting(1.0, "number")
+    """Each target update moves the target network to tau * online + (1 - tau) * target, in (0, 1]
+    (1: a copy, the paper's; Stable-Baselines3's ``tau``)."""
     loss: str = setting("squared", "choice", LOSSES)
     """The TD loss: squared (the paper's) or huber (smooth L1, Stable-Baselines3's DQN)."""
     max_grad_norm: float | None = setting(None, "number")
@@ -188,6 +191,7 @@ class ResolvedConfig(TrainConfig):
         for name, accepts, test in (("epsilon_horizon", None, None),
                                     ("epsilon_end", "lie in [0, 1]", lambda v: 0 <= v <= 1),
                                     ("learning_rate", "be > 0", lambda v: v > 0),
+                                    ("target_tau", "lie in (0, 1]", lambda v: 0 < v <= 1),
                                     ("max_grad_norm", "be > 0", lambda v: v > 0)):
             value = getattr(self, name)
             if value is None and name == "max_grad_norm":

@@ -23,6 +23,7 @@ from torch import nn
 from oymb.core.agent import init_layers
 from oymb.core.buffer import HerReplayMemory
 from oymb.core.sampler import draw
+from oymb.core.samplers.one_pool import draw_from
 from oymb.core.schedules import Schedule
 from oymb.core.variants import VARIANTS
 from oymb.envs.goal_envs import goal_ids
@@ -95,6 +96,8 @@ class Implemented(NamedTuple):
     """The rest of the batch drawn by priority, the loss importance-weighted."""
     per_goal: bool
     """The box's real part split equally across the goals."""
+    pool: str | None = None
+    """The one success pool the guaranteed share comes from (None: both, real first)."""
 
 
 IMPLEMENTED: dict[str, Implemented] = {
@@ -103,6 +106,8 @@ IMPLEMENTED: dict[str, Implemented] = {
     "per": Implemented(box=False, prioritised=True, per_goal=False),
     "oymb-per": Implemented(box=True, prioritised=True, per_goal=False),
     "oymb-goals": Implemented(box=True, prioritised=False, per_goal=True),
+    "oymb-real": Implemented(box=True, prioritised=False, per_goal=False, pool="real"),
+    "oymb-her": Implemented(box=True, prioritised=False, per_goal=False, pool="relabelled"),
 }
 """Every variant this agent implements, spelled out: nothing is inferred from a variant's
 settings or sampler, so a new sampler is refused here until its reference is written."""
@@ -115,10 +120,6 @@ def implemented(variant: str) -> Implemented:
         raise ValueError(f"the reference agent does not implement variant {variant!r} ({known}); it "
                          f"implements {', '.join(IMPLEMENTED)} (its loop is oymb/training/reference.py)")
     return IMPLEMENTED[variant]
-
-
-PAPER_DQN = {"target_update": None, "loss": "squared", "max_grad_norm": None, "learning_starts": 0}
-"""The DQN settings this loop implements at one value only: the paper's."""
 
 
 class ReferenceRun(NamedTuple):
@@ -136,11 +137,7 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
     """Train run ``run`` of ``config`` under ``variant`` (a name in ``oymb.core.variants``) alone."""
     config = config.resolve()
     task = config.spec
-    uses_box, prioritised, split = implemented(variant)
-    for name, paper in PAPER_DQN.items():
-        if getattr(config, name) != paper:
-            raise ValueError(f"the reference agent trains the paper's DQN only: {name} must be {paper!r}, "
-                             f"got {getattr(config, name)!r} (the lockstep trainer takes it)")
+    uses_box, prioritised, split, one_pool = implemented(variant)
     seed = agent_seed(config.seed, run)
     env = make_goal_env(config.task)
     spaces = env.observation_space
@@ -161,13 +158,20 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
     lam = schedule.initial() if uses_box else 0.0  # lambda 0: vanilla HER (uniform)
     B, gamma = config.batch_size, task.dqn.gamma
     rows, actions, losses, successes = [], [], [], 0
+    t = 0  # the agent's steps over all its episodes
+
+    def update_target():  # a copy, or Polyak's average at tau < 1
+        with torch.no_grad():
+            for kept, online in zip(target_network.parameters(), q_network.parameters()):
+                kept.copy_(online if config.target_tau == 1.0
+                           else config.target_tau * online + (1.0 - config.target_tau) * kept)
 
     for episode in range(config.episodes):
         beta = config.per_beta + (1 - config.per_beta) * min(1.0, episode / max(1, config.episodes - 1))
         obs, _ = env.reset(seed=seed if episode == 0 else None)
         memory.start_episode(0, obs["achieved_goal"])
         goal = obs["desired_goal"]  # this episode's real goal
-        sums, steps = np.zeros(5 + len(goal_set)), 0
+        sums, steps, updates = np.zeros(5 + len(goal_set)), 0, 0
         while True:
             u = rng.random(2 + B)  # explore?, the random action, the minibatch's uniforms
             if u[0] < epsilon(episode):
@@ -180,9 +184,20 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
             memory.add(np.array([0]), obs["observation"][None], goal[None], np.array([action]),
                        np.array([reward], np.float32), next_obs["observation"][None],
                        np.array([terminated], np.float32), next_obs["achieved_goal"][None])
+            actions.append(action)
+            t += 1
+            steps += 1
+            obs = next_obs
+            if t <= config.learning_starts:  # no update yet
+                if terminated or truncated:
+                    break
+                continue
 
             # one Adam step on a minibatch: the OYMB box at lambda, the rest uniform or prioritised
-            drawn = draw(memory, np.array([lam]), u[None, 2:], goal_set=goal_set if split else None)
+            if one_pool:  # the other pool counted empty
+                drawn = draw_from(memory, one_pool, np.array([lam]), u[None, 2:], np.array([0]))
+            else:
+                drawn = draw(memory, np.array([lam]), u[None, 2:], goal_set=goal_set if split else None)
             indices, weights = drawn.indices[0], np.ones(B)
             if prioritised:
                 priorities.admit(memory)
@@ -196,40 +211,49 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
             with torch.no_grad():  # bootstrap through truncation, not through termination
                 td_target = reward_b + gamma * (1 - done_b) * target_network(s_next).max(dim=1).values
             q_taken = q_network(s).gather(1, torch.from_numpy(batch.action[0])[:, None]).squeeze(1)
-            if prioritised:  # importance-weighted squared TD errors
-                w = torch.from_numpy(weights.astype(np.float32))
-                loss = (w * (q_taken - td_target) ** 2).mean()
+            if config.loss == "huber":  # Stable-Baselines3's smooth L1
+                per_tuple = nn.functional.smooth_l1_loss(q_taken, td_target, reduction="none")
+            else:
+                per_tuple = (q_taken - td_target) ** 2
+            if prioritised:  # importance-weighted TD losses
+                loss = (torch.from_numpy(weights.astype(np.float32)) * per_tuple).mean()
+            elif config.loss == "huber":
+                loss = per_tuple.mean()
             else:
                 loss = nn.functional.mse_loss(q_taken, td_target)
             optimizer.zero_grad()
             loss.backward()
+            if config.max_grad_norm is not None:
+                nn.utils.clip_grad_norm_(q_network.parameters(), config.max_grad_norm)
             optimizer.step()
+            if config.target_update is not None and t % config.target_update == 0:
+                update_target()
             if prioritised:
                 priorities.update(indices, (q_taken - td_target).detach().numpy())
 
-            actions.append(action)
             losses.append(loss.item())
             real_goal = goal_ids(batch.goal[0, : drawn.real[0]], goal_set)  # the real part's goals
             sums += (loss.item(), (batch.reward[0] > 0).mean(), drawn.real[0] / B, drawn.relabelled[0] / B,
                      weights.astype(np.float32).mean(), *np.bincount(real_goal, minlength=len(goal_set)) / B)
-            steps += 1
-            obs = next_obs
+            updates += 1
             if terminated or truncated:
                 break
 
         memory.end_episode(0, rng)  # HER: store the episode again under relabelled goals
-        target_network.load_state_dict(q_network.state_dict())
+        if config.target_update is None:  # the paper's: at each episode's end
+            update_target()
         successes += int(reward == 1.0)
         rows.append({
             "task": config.task, "variant": variant, "run": run, "episode": episode, "steps": steps,
             "success": int(reward == 1.0), "cumulative_successes": successes,
             "epsilon": float(epsilon(episode)), "lam": lam if uses_box else float("nan"),
-            **dict(zip(STEP_MEANS, sums[:4] / steps)), "weight": sums[4] / steps, "beta": beta,
+            **dict(zip(STEP_MEANS, sums[:4] / max(updates, 1) if updates else [np.nan] * 4)),
+            "weight": sums[4] / updates if updates else np.nan, "beta": beta,
         })
         if many_goals:  # which goal the episode had, and the real part's goals
             names = task.goals
             episode_goal = names[int(goal_ids(goal, goal_set))]
-            rows[-1].update(zip(goal_columns(names), (episode_goal, *sums[5:] / steps)))
+            rows[-1].update(zip(goal_columns(names), (episode_goal, *sums[5:] / max(updates, 1))))
         if uses_box:
             lam = float(schedule.next(np.array([lam]), np.array([episode + 1]))[0])
     env.close()

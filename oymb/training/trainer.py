@@ -229,10 +229,10 @@ class LockstepTrainer:
         if self.config.target_update is not None:
             due = agents[self.agent_steps[sel] % self.config.target_update == 0]
             if len(due):
-                self.dqn.sync_target(due)
+                self.dqn.sync_target(due, self.config.target_tau)
         if len(done):
             if self.config.target_update is None:
-                self.dqn.sync_target(done)
+                self.dqn.sync_target(done, self.config.target_tau)
             self.dqn.freeze(done[self.finished[done]])
         for j, begun in out.restarted.items():
             self._begin(int(agents[j]), *begun[:3])
