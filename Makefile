@@ -17,6 +17,7 @@ include build/kernels.mk
 code_file = $(shell $(PYTHON) oymb/experiments/provenance.py build/code/$(1).txt $(2))
 TRAINING_SOURCES := $(call code_file,lockstep-paper,her oymb)
 ALL_TRAINING_SOURCES := $(call code_file,lockstep-all,)
+PAPER_ENTRIES := $(call code_file,entries-paper,--entries her oymb)
 ANALYSIS_SOURCES := oymb/analysis/report.py oymb/analysis/stats.py oymb/analysis/plots.py \
 	oymb/analysis/paper.py oymb/experiments/result_files.py oymb/core/registry.py
 TASKS := lunarlander mountaincar robo-easy robo-medium robo-hard
@@ -121,9 +122,9 @@ $(foreach t,$(TASKS),$(eval $(call job,$(1),task-$(t),notebooks/task.ipynb,$(TRA
 $(eval $(call job,$(1),figure1,notebooks/figure1.ipynb,$(TRAINING_SOURCES) oymb/analysis/diagnostics.py \
 	$(ANALYSIS_SOURCES),$(FIGURE1_WRITES),-p root $(1) $(3)))
 $(eval $(call job,$(1),robo,notebooks/robo.ipynb,oymb/envs/robo.py $(ANALYSIS_SOURCES),$(ROBO_WRITES),-p root $(1)))
-$(eval $(call job,$(1),report,notebooks/report.ipynb,$(TRAINING_SOURCES) $(ANALYSIS_SOURCES),$(REPORT_WRITES),-p root $(1),$(TASK_JOBS)))
+$(eval $(call job,$(1),report,notebooks/report.ipynb,$(PAPER_ENTRIES) $(ANALYSIS_SOURCES),$(REPORT_WRITES),-p root $(1),$(TASK_JOBS)))
 # SB3's DQN with HerReplayBuffer against OYMBReplayBuffer (README.md, "OYMB in Stable-Baselines3")
-$(eval $(call job,$(1),sb3,notebooks/sb3.ipynb,$(SB3_SOURCES) $(TRAINING_SOURCES) oymb/experiments/study.py \
+$(eval $(call job,$(1),sb3,notebooks/sb3.ipynb,$(SB3_SOURCES) $(PAPER_ENTRIES) oymb/experiments/study.py \
 	oymb/experiments/jobs.py $(ANALYSIS_SOURCES) oymb/analysis/sb3_plots.py $(word 3,$(4)),\
 	$(SB3_WRITES) $(foreach c,$(5),$(c)/$(notdir $(c)).csv.gz $(c)/$(notdir $(c)).json),-p root $(1) $(4)))
 $(1)/.make/sb3.stale: | $(6)

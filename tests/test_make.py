@@ -139,7 +139,7 @@ def test_training_code_or_parameters_make_results_stale(built):
     with open(built.dir / "oymb" / "training" / "trainer.py", "a") as f:
         f.write("# another training code\n")
     out = built.run("-n")
-    assert "task-lunarlander: oymb/training/trainer.py changed since it was made; rebuilding" in out
+    assert "task-lunarlander: build/code/lockstep-paper.txt changed since it was made; rebuilding" in out
     ran = {line.split()[3].split("/")[-1].removesuffix(".ipynb")
            for line in out.splitlines() if "papermill.py" in line}
     assert ran == {*(f"task-{t}" for t in TASKS), "figure1", "report"}
@@ -168,3 +168,18 @@ def test_touching_plots_reruns_only_the_notebooks_that_draw(built):
     plots.write_text(plots.read_text().replace('ylabel="cumulative real-goal successes"', 'ylabel="so far"'))
     said, ran = built.make()
     assert ran == {"figure1", "robo", "report", "sb3"}, said  # sb3's figure takes its colours
+
+
+def test_adding_a_sampler_reruns_nothing_and_changing_oymbs_reruns_what_trains_it(built):
+    samplers = built.dir / "oymb" / "core" / "samplers"
+    (samplers / "oymb_twice.py").write_text(
+        (samplers / "oymb.py").read_text().replace("class OYMBSampler", "class OYMBTwiceSampler"))
+    registry = built.dir / "oymb" / "core" / "variants.py"
+    entry = '    Variant("oymb-twice", "again", "oymb.core.samplers.oymb_twice:OYMBTwiceSampler"),\n'
+    registry.write_text(registry.read_text().replace(")\nDEFAULT_VARIANTS", entry + ")\nDEFAULT_VARIANTS", 1))
+    said, ran = built.make()
+    assert ran == set(), said
+    oymb = samplers / "oymb.py"
+    oymb.write_text(oymb.read_text() + "# another OYMB\n")
+    said, ran = built.make()
+    assert ran == {*(f"task-{t}" for t in TASKS), "figure1", "report"}, said

@@ -73,7 +73,7 @@ BAD_SB3_CELLS = [
      "the runner sets it"),
     ('runner = "sb3"\nalgo = "DQN"\nenv = "BitFlippingEnv"\n', "no timesteps"),
     ('runner = "sb3"\nalgo = "DQN"\nenv = "BitFlippingEnv"\ntimesteps = 100\nvariants = ["per"]\n',
-     "variants must be a non-empty list drawn from ('her', 'oymb')"),
+     "variants must be a non-empty list drawn from ('her', 'oymb', 'oymb-real', 'oymb-her')"),
     ('runner = "sb4"\ntask = "robo-easy"\n', "unknown runner 'sb4'"),
 ]
 

@@ -10,9 +10,10 @@ Run as a script it writes, for the Makefile, a *code file*: one line per source 
 with its SHA-256 and one per variant entry, rewritten only when they change, so a notebook job
 that reads it reruns exactly when its code does::
 
-    python oymb/experiments/provenance.py FILE [VARIANT ...] [--study STUDY.toml ...]
+    python oymb/experiments/provenance.py FILE [--entries] [VARIANT ...] [--study STUDY.toml ...]
 
-(no variants: every registered one). That path imports nothing but the standard library.
+(no variants: every registered one; ``--entries``: their registry entries only). That path
+imports nothing but the standard library.
 """
 
 from __future__ import annotations
@@ -162,9 +163,11 @@ def study_variants(path: Path | str) -> tuple[str, ...]:
     return tuple(dict.fromkeys(v for names in named for v in names))
 
 
-def write_code_file(path: Path, variants: tuple[str, ...] | None) -> Path:
-    """The code file of a lockstep job of ``variants`` at ``path``, rewritten only if it changed."""
+def write_code_file(path: Path, variants: tuple[str, ...] | None, entries_only: bool = False) -> Path:
+    """The code file of a lockstep job of ``variants`` at ``path`` (``entries_only``: their registry
+    entries alone, what a notebook that names and colours them reads), rewritten only if it changed."""
     sources, entries = code_parts(TRAINING_ROOT, variants)
+    sources = [] if entries_only else sources
     root = PACKAGE_DIR.parent
     text = "".join(f"{hashlib.sha256(s.read_bytes()).hexdigest()}  {s.relative_to(root).as_posix()}\n"
                    for s in sources) + "".join(f"entry  {e}\n" for e in entries)
@@ -223,14 +226,16 @@ def provenance() -> dict:
 
 def main(argv: list[str]) -> int:
     if not argv or argv[0].startswith("-"):
-        print("usage: provenance.py FILE [VARIANT ...] [--study STUDY.toml ...]", file=sys.stderr)
+        print("usage: provenance.py FILE [--entries] [VARIANT ...] [--study STUDY.toml ...]", file=sys.stderr)
         return 2
     path, rest = Path(argv[0]), argv[1:]
+    entries_only = "--entries" in rest
+    rest = [a for a in rest if a != "--entries"]
     studies = [rest[i + 1] for i, a in enumerate(rest) if a == "--study"]
     named = [a for i, a in enumerate(rest) if a != "--study" and (i == 0 or rest[i - 1] != "--study")]
     variants = tuple(dict.fromkeys(named + [v for s in studies for v in study_variants(s)])) or None
     try:
-        sys.stdout.write(f"{write_code_file(path, variants)}\n")
+        sys.stdout.write(f"{write_code_file(path, variants, entries_only)}\n")
     except ValueError as e:
         print(e, file=sys.stderr)
         return 2
