@@ -85,12 +85,15 @@ BAD_ZOO_CELLS = [
      "replay_buffer_kwargs may not set lam; set it on the cell"),
     ('zoo = "tqc"\nenv = "FetchReach-v4"\nhyperparams = { n_timesteps = 500 }\n', "set timesteps instead"),
     ('zoo = "tqc"\nenv = "FetchReach-v4"\nhyperparams = { env_kwargs = { reward_type = "dense" } }\n',
-     "env_kwargs is not accepted"),
+     "env_kwargs is not accepted (set the cell's env_kwargs"),
     ('zoo = "tqc"\nenv = "FetchReach-v4"\nhyperparams = { policy_kwargs = "dict(net_arch=[64" }\n',
      "is not a Python expression the zoo can evaluate"),
     ('zoo = "tqc"\nenv = "FetchReach-v4"\nreal_split = "x"\n', "real_split must be one of"),
     ('zoo = "tqc"\nenv = "FetchReach-v4"\nlam_limit = 5.0\n', "OYMB's schedule: lam_limit"),
     ('zoo = "tqc"\nenv = "FetchReach-v4"\ndelta = nan\n', "delta"),
+    ('zoo = "tqc"\nenv = "PointMaze_UMaze-v3"\n', "or name the entry it takes"),
+    ('zoo = "tqc"\nenv = "PointMaze_UMaze-v3"\nentry = "Nowhere-v1"\n', "entry must be one of"),
+    ('zoo = "tqc"\nenv = "FetchReach-v4"\nenv_kwargs = 3\n', "env_kwargs must be a table"),
 ]
 
 

@@ -155,7 +155,7 @@ class Zoo(SB3):
     EVALUATED = ("policy_kwargs", "replay_buffer_kwargs", "normalize", "monitor_kwargs")
     """Entry keys whose string values the zoo evaluates as Python."""
     REFUSED = {"n_timesteps": "set timesteps instead",
-               "env_kwargs": "the zoo's evaluation env would not receive them"}
+               "env_kwargs": "set the cell's env_kwargs, which the evaluation env receives too"}
 
     def from_spec(self, spec: dict):
         """A zoo cell's config, refusing (one line) what the zoo would take but the run would not
@@ -165,9 +165,12 @@ class Zoo(SB3):
         from oymb.experiments import zoo_runner
         from oymb.integrations.zoo import ENTRIES
 
-        if "env" in spec and spec["env"] not in ENTRIES:
+        if "env" in spec and spec["env"] not in ENTRIES and not spec.get("entry"):
             raise ValueError(f"env must be one of the ids the zoo's goal entries are mapped to, "
-                             f"{sorted(ENTRIES)}; got {spec['env']!r}")
+                             f"{sorted(ENTRIES)}, or name the entry it takes (entry = ...); "
+                             f"got {spec['env']!r}")
+        if spec.get("entry") and spec["entry"] not in ENTRIES:
+            raise ValueError(f"entry must be one of {sorted(ENTRIES)}; got {spec['entry']!r}")
         hyperparams = spec.get("hyperparams", {})  # not a table: ZooConfig says so below
         for key, value in hyperparams.items() if isinstance(hyperparams, dict) else ():
             if key in self.REFUSED:
@@ -177,18 +180,7 @@ class Zoo(SB3):
             if inside:
                 raise ValueError(f"hyperparams: replay_buffer_kwargs may not set {inside[0]}; set it on "
                                  "the cell")
-        config = zoo_runner.from_spec(spec)
-        from oymb.core.schedules import MultiplicativeSchedule
-        from oymb.integrations.sb3 import REAL_SPLITS
-
-        if config.real_split not in REAL_SPLITS:
-            raise ValueError(f"real_split must be one of {REAL_SPLITS}, got {config.real_split!r}")
-        try:
-            MultiplicativeSchedule(config.lam, config.delta,
-                                   config.lam if config.lam_limit is None else config.lam_limit)
-        except (ValueError, TypeError) as e:
-            raise ValueError(f"OYMB's schedule: {e}") from None
-        return config
+        return zoo_runner.from_spec(spec)
 
     def from_dict(self, values: dict):
         from oymb.experiments import zoo_runner

@@ -56,6 +56,11 @@ class ZooConfig:
     """An rl_zoo3 algorithm whose packaged file has an entry for ``env`` (``tqc``, ``sac``, ...)."""
     env: str
     """A gymnasium id, e.g. ``FetchReach-v4``."""
+    entry: str = ""
+    """The env whose zoo entry the run takes (default ``env``'s own): an entry for a task the zoo
+    has no entry for, said in the cell."""
+    env_kwargs: dict = field(default_factory=dict)
+    """Arguments of the env, for training and evaluation both (the zoo's ``--env-kwargs``)."""
     variants: tuple[str, ...] = VARIANTS
     runs: int = 1
     seed: int = 0
@@ -104,11 +109,20 @@ class ZooConfig:
         if not names or set(names) - set(VARIANTS) or len(set(names)) < len(names):
             raise ValueError(f"variants must be a non-empty list drawn from {VARIANTS} without repeats, "
                              f"got {list(names)!r}")
-        if not isinstance(self.hyperparams, dict):
-            raise ValueError(f"hyperparams must be a table, got {self.hyperparams!r}")
-        if not 0 <= self.lam <= 1 or self.delta <= 0:
-            raise ValueError(f"lam must lie in [0, 1] and delta be > 0, got lam {self.lam!r}, "
-                             f"delta {self.delta!r}")
+        for name in ("hyperparams", "env_kwargs"):
+            if not isinstance(getattr(self, name), dict):
+                raise ValueError(f"{name} must be a table, got {getattr(self, name)!r}")
+        if not isinstance(self.entry, str):
+            raise ValueError(f"entry must be an env id, got {self.entry!r}")
+        if self.real_split not in sb3_runner.REAL_SPLITS:
+            raise ValueError(f"real_split must be one of {sb3_runner.REAL_SPLITS}, got {self.real_split!r}")
+        from oymb.core.schedules import MultiplicativeSchedule
+
+        try:
+            limit = self.lam if self.lam_limit is None else self.lam_limit
+            MultiplicativeSchedule(self.lam, self.delta, limit)
+        except (ValueError, TypeError) as e:
+            raise ValueError(f"OYMB's schedule: {e}") from None
 
     def check(self) -> None:
         """What needs rl_zoo3: an entry for the env that uses HER's buffer, and hyperparameters the
@@ -116,7 +130,7 @@ class ZooConfig:
         from oymb.integrations.zoo import entry, uses_her
 
         algo = algo_class(self.zoo)
-        found = entry(self.zoo, self.env)
+        found = entry(self.zoo, self.entry or self.env)
         register_envs(self.env)
         if not uses_her(found):
             raise ValueError(f"the zoo's {self.zoo} entry for {self.env!r} does not use HerReplayBuffer")
@@ -234,13 +248,14 @@ def train_run(config: ZooConfig, variant: str, run: int) -> tuple[pd.DataFrame, 
     register_envs(config.env)
     with tempfile.TemporaryDirectory() as folder, contextlib.redirect_stdout(io.StringIO()):
         conf = Path(folder) / "hyperparams.yml"
-        conf.write_text(yaml.safe_dump({config.env: entry(config.zoo, config.env)}))
+        conf.write_text(yaml.safe_dump({config.env: entry(config.zoo, config.entry or config.env)}))
         args = argparse.Namespace(algo=config.zoo, env=config.env, seed=seed, n_timesteps=config.timesteps,
                                   eval_freq=config.eval_freq, eval_episodes=config.eval_episodes,
                                   hyperparams={**config.hyperparams, "replay_buffer_class": variant})
         manager = ExperimentManager(
             args, config.zoo, config.env, str(Path(folder) / "logs"), n_timesteps=config.timesteps,
             eval_freq=config.eval_freq, n_eval_episodes=config.eval_episodes, seed=seed, device="cpu",
+            env_kwargs=dict(config.env_kwargs),
             hyperparams={**config.hyperparams, "replay_buffer_class": buffer(config, variant)},
             config=str(conf), verbose=0, log_interval=-1)  # the command line's default
         model, _ = manager.setup_experiment()
