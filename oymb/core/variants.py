@@ -3,9 +3,9 @@
 A variant is what a job trains besides the shared DQN + HER machinery: the sampler that picks
 its minibatches (docs/design.md, "Samplers"), and where it has one its Stable-Baselines3 replay
 buffer. The trainer, the SB3 runners, the reference agent's tests, the study, the reports and
-the plots ask this table; nothing else names a variant. This file holds the entries and nothing
-else: a result's fingerprint holds its own variants' entries, not the file (docs/design.md,
-"Adding a sampler").
+the plots ask this table; nothing else names a variant. This file holds the entries and the
+lookups over them (which decide no number): a result's fingerprint holds its own variants' entries,
+not the file (docs/design.md, "Adding a sampler").
 """
 
 from oymb.core.registry import Variant, lookup
