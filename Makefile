@@ -31,8 +31,9 @@ SMOKE_SB3_ARGS := -p study studies/smoke.toml -p out build/smoke/study
 SMOKE_SB3_CELLS := study/S-sb3-bitflip-4
 SMOKE_SB3_AFTER ?= build/smoke/study/.done
 # the code a Stable-Baselines3 run uses (what an SB3 job's fingerprint hashes)
-SB3_SOURCES := oymb/integrations/sb3.py oymb/core/schedules.py oymb/core/checks.py oymb/core/box.py \
-	oymb/core/registry.py oymb/experiments/sb3_runner.py oymb/kernels.py
+SB3_SOURCES := oymb/integrations/sb3.py oymb/integrations/sb3_pools.py oymb/core/schedules.py \
+	oymb/core/checks.py oymb/core/box.py oymb/core/registry.py oymb/experiments/sb3_runner.py oymb/kernels.py \
+	oymb/envs/tasks.py oymb/envs/bitflip.py oymb/envs/goal_envs.py oymb/envs/robo.py
 
 .PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo bench clean-smoke
 .DELETE_ON_ERROR:

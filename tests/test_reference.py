@@ -117,6 +117,7 @@ DQN_SETTING_CASES = [  # each setting that moves the lockstep DQN towards SB3's,
     {"hidden": (64, 64)},
     {"epsilon_end": 0.2, "epsilon_horizon": 0.5},
     {"loss": "huber", "max_grad_norm": 10.0, "target_update": 50, "learning_starts": 60},
+    {"learning_starts": 100, "target_update": 30, "target_tau": 0.005},  # Polyak steps before learning
 ]
 
 

@@ -436,7 +436,8 @@ def run_jobs(out: Path, todo: list[Job], total: int, address: str | None, progre
             if result["code_fingerprint"] != made["code_fingerprint"]:
                 raise StudyError(f"job {job.arm}/{job.name} ran other code than this process's (fingerprint "
                                  f"{result['code_fingerprint']}, here {made['code_fingerprint']})")
-            write_result(csv, meta, result.pop("csv"), {**made, **result}, result.pop("diagnostics"))
+            rows, diagnostics = result.pop("csv"), result.pop("diagnostics")
+            write_result(csv, meta, rows, {**made, **result}, diagnostics)
             steps += result["agent_steps"]
             bar.update(1)
             bar.set_postfix(agent_steps_per_s=round(steps / (time.monotonic() - started)), refresh=False)

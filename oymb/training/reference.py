@@ -188,7 +188,9 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
             t += 1
             steps += 1
             obs = next_obs
-            if t <= config.learning_starts:  # no update yet
+            if t <= config.learning_starts:  # no update yet; the target still moves on schedule
+                if config.target_update is not None and t % config.target_update == 0:
+                    update_target()
                 if terminated or truncated:
                     break
                 continue
