@@ -34,6 +34,22 @@ def lockstep_trace(config: TrainConfig | LockstepTrainer):
     return trainer, frame, actions, losses
 
 
+def assert_the_same_run(reference, trainer, frame, actions, losses) -> None:
+    """The reference agent's run is the lockstep trainer's: the same actions and rows, the same
+    losses and weights up to float order."""
+    assert reference.actions == actions
+    np.testing.assert_allclose(reference.losses, losses, rtol=1e-4, atol=1e-7)
+    layers = reference.network.layers
+    ours = [t for layer in layers for t in (layer.weight.detach().T, layer.bias.detach()[None])]
+    for theirs, mine in zip(trainer.dqn.params, ours):
+        # a few hundred Adam steps apart in op order (autograd against the written-out gradient)
+        torch.testing.assert_close(theirs[0], mine, rtol=1e-4, atol=2e-6)
+    exact = [c for c in frame.columns if c != "loss"]
+    assert list(reference.frame.columns) == list(frame.columns)
+    pd.testing.assert_frame_equal(reference.frame[exact], frame[exact], check_dtype=False)
+    np.testing.assert_allclose(reference.frame.loss, frame.loss, rtol=1e-4)
+
+
 AGREEMENT_CASES = [
     ("robo-medium", 3, "oymb", "final", 0),
     ("mountaincar", 2, "her", "final", 0),
@@ -91,19 +107,9 @@ def test_reference_agent_and_lockstep_trainer_agree(task, episodes, variant, str
     reference = train_reference(config, run=run, variant=variant)
     trainer, frame, actions, losses = lockstep_trace(config)
     assert len(actions) >= 200  # a few hundred updates, greedy ones among them
-    assert reference.actions == actions
-    np.testing.assert_allclose(reference.losses, losses, rtol=1e-4, atol=1e-7)
-    layers = reference.network.layers
-    ours = [t for layer in layers for t in (layer.weight.detach().T, layer.bias.detach()[None])]
-    for theirs, mine in zip(trainer.dqn.params, ours):
-        # a few hundred Adam steps apart in op order (autograd against the written-out gradient)
-        torch.testing.assert_close(theirs[0], mine, rtol=1e-4, atol=2e-6)
-    exact = [c for c in frame.columns if c != "loss"]
-    assert list(reference.frame.columns) == list(frame.columns)
-    pd.testing.assert_frame_equal(reference.frame[exact], frame[exact], check_dtype=False)
+    assert_the_same_run(reference, trainer, frame, actions, losses)
     if variant == "oymb-goals":
         assert (frame.real_fraction_medium > 0).any()
-    np.testing.assert_allclose(reference.frame.loss, frame.loss, rtol=1e-4)
 
 
 DQN_SETTING_CASES = [  # each setting that moves the lockstep DQN towards SB3's, one at a time
@@ -127,14 +133,7 @@ def test_reference_agent_and_lockstep_trainer_agree_under_each_dqn_setting(chang
     config = TrainConfig("robo-medium", runs=1, episodes=3, variants=("oymb",), **changes)
     reference = train_reference(config, variant="oymb")
     trainer, frame, actions, losses = lockstep_trace(config)
-    assert reference.actions == actions
-    np.testing.assert_allclose(reference.losses, losses, rtol=1e-4, atol=1e-7)
-    layers = reference.network.layers
-    ours = [t for layer in layers for t in (layer.weight.detach().T, layer.bias.detach()[None])]
-    for theirs, mine in zip(trainer.dqn.params, ours):
-        torch.testing.assert_close(theirs[0], mine, rtol=1e-4, atol=2e-6)
-    exact = [c for c in frame.columns if c != "loss"]
-    pd.testing.assert_frame_equal(reference.frame[exact], frame[exact], check_dtype=False)
+    assert_the_same_run(reference, trainer, frame, actions, losses)
     if changes.get("learning_starts"):
         assert len(losses) == int(frame.steps.sum()) - changes["learning_starts"]
 
