@@ -194,7 +194,7 @@ class Zoo(SB3):
         """Steps: the cell's, or its entry's ``n_timesteps``."""
         from oymb.integrations.zoo import entry
 
-        steps = config.timesteps or int(entry(config.zoo, config.env)["n_timesteps"])
+        steps = config.timesteps or int(entry(config.zoo, config.entry or config.env)["n_timesteps"])
         return config.runs * steps * len(config.variants)
 
     def steps(self, frame: pd.DataFrame) -> int:
@@ -260,7 +260,8 @@ def same_job(meta: Path, config) -> bool | None:
         return None
     try:
         saved = json.loads(Path(meta).read_text())
-        return {k: saved.get(k) for k in ("config", "code_fingerprint", "kernels")} == identity(config)
+        same = identity(config)
+        return {k: saved.get(k) for k in same} == same
     except (OSError, ValueError, AttributeError):
         return False
 

@@ -104,9 +104,11 @@ def write_result(csv: Path, meta: Path, frame: pd.DataFrame | bytes, payload: di
 
 
 def verified_csv(csv: Path, meta: Path) -> Path:
-    """``csv`` if it is what its JSON ``meta`` says was written; else ``ResultError``."""
+    """``csv`` if it, and its diagnostics if its JSON ``meta`` records any, are what ``meta`` says
+    was written; else ``ResultError``."""
     try:
-        expected = json.loads(Path(meta).read_text())["csv_sha256"]
+        saved = json.loads(Path(meta).read_text())
+        expected = saved["csv_sha256"]
         data = Path(csv).read_bytes()
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise ResultError(f"cannot verify {csv} against {meta}: {e}") from None
@@ -115,12 +117,20 @@ def verified_csv(csv: Path, meta: Path) -> Path:
             f"{csv} does not match the SHA-256 recorded in {meta} (edited or damaged); "
             "restore it or train it again"
         )
-    side = json.loads(Path(meta).read_text()).get("diagnostics_sha256")
+    verified_diagnostics(csv, meta, saved.get("diagnostics_sha256"))
+    return Path(csv)
+
+
+def verified_diagnostics(csv: Path, meta: Path, expected: str | None) -> Path | None:
+    """The diagnostics file of the results ``csv`` if it has the SHA-256 ``expected`` (what
+    ``meta`` records), None when there is none to expect; else ``ResultError``."""
+    if expected is None:
+        return None
     path = diagnostics_path(csv)
-    if side is not None and (not path.exists() or sha256_bytes(path.read_bytes()) != side):
+    if not path.exists() or sha256_bytes(path.read_bytes()) != expected:
         raise ResultError(f"{path} is missing or does not match the SHA-256 recorded in {meta} "
                           "(edited or damaged); restore it or train it again")
-    return Path(csv)
+    return path
 
 
 def read_verified_csv(csv: Path, meta: Path) -> pd.DataFrame:
@@ -130,14 +140,5 @@ def read_verified_csv(csv: Path, meta: Path) -> pd.DataFrame:
 
 def read_diagnostics(csv: Path, meta: Path) -> pd.DataFrame | None:
     """The diagnostics of the results ``csv`` (None if they have none), checked against ``meta``."""
-    expected = json.loads(Path(meta).read_text()).get("diagnostics_sha256")
-    if expected is None:
-        return None
-    path = diagnostics_path(csv)
-    try:
-        data = path.read_bytes()
-    except OSError as e:
-        raise ResultError(f"cannot read {path}: {e.strerror}") from None
-    if sha256_bytes(data) != expected:
-        raise ResultError(f"{path} does not match the SHA-256 recorded in {meta}")
-    return pd.read_csv(path)
+    path = verified_diagnostics(csv, meta, json.loads(Path(meta).read_text()).get("diagnostics_sha256"))
+    return None if path is None else pd.read_csv(path)
