@@ -5,11 +5,13 @@ smallest that still has every part: runs split into jobs, a HER arm shared by tw
 one job per SB3 run."""
 
 import hashlib
+import os
 import json
 import subprocess
 import sys
 
 import pandas as pd
+import pytest
 from study_helpers import SB3_CELL, gunzipped, in_this_process, sb3_by_hand, study_file
 
 from oymb.experiments.result_files import csv_bytes, read_diagnostics
@@ -65,3 +67,26 @@ def test_a_study_runs_lockstep_and_sb3_cells_on_embedded_ray_and_a_rerun_does_no
     # each buffer's share of successful tuples, once minibatches are drawn
     assert rows.batch_success.dropna().between(0, 1).all()
     assert (rows.groupby("variant").batch_success.count() > 0).all()
+
+
+CONNECT = """
+import os, sys
+if sys.argv[1] == "ray-first":
+    import ray
+from oymb.experiments.study import connect
+connect(None)
+import ray
+from ray._private.worker import global_worker
+print(sorted({n["NodeManagerAddress"] for n in ray.nodes()}), global_worker.node.gcs_address)
+"""
+
+
+@pytest.mark.parametrize("order", ["oymb-first", "ray-first"])
+def test_the_embedded_ray_listens_on_loopback_only_whatever_the_environment_says(order):
+    outer = {k: v for k, v in os.environ.items()
+             if k not in ("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "RAY_ADDRESS")}
+    done = subprocess.run([sys.executable, "-c", CONNECT, order], capture_output=True, text=True,
+                          timeout=300, env=outer)
+    assert done.returncode == 0, done.stderr
+    nodes, gcs = done.stdout.strip().rsplit(" ", 1)
+    assert nodes == "['127.0.0.1']" and gcs.startswith("127.0.0.1:"), done.stdout

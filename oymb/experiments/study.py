@@ -363,7 +363,11 @@ def write_cell(out: Path, cell: Cell, jobs: dict[str, list[Job]], made_from: dic
 
 
 def connect(address: str | None) -> None:
-    """Join the cluster at ``address`` (or ``RAY_ADDRESS``), else start Ray on this machine."""
+    """Join the cluster at ``address`` (or ``RAY_ADDRESS``), else start Ray on this machine,
+    listening on 127.0.0.1 only."""
+    joining = bool(address or os.environ.get("RAY_ADDRESS"))
+    if not joining:  # Ray reads it when it is imported, so before the import
+        os.environ.update(LOCAL_ONLY)
     import ray
 
     if ray.is_initialized():
@@ -371,10 +375,12 @@ def connect(address: str | None) -> None:
     from oymb.kernels import runtime_env
 
     workers = {"env_vars": runtime_env()}  # the jobs run on this process's float kernels
-    if address or os.environ.get("RAY_ADDRESS"):
+    if joining:
         ray.init(address=address, log_to_driver=False, runtime_env=workers)
     else:  # "local": a new instance of our own, even where other Ray instances run on this machine
-        os.environ.update(LOCAL_ONLY)
+        from ray._private import ray_constants
+
+        ray_constants.ENABLE_RAY_CLUSTER = False  # what LOCAL_ONLY sets, where Ray was imported first
         ray.init(address="local", include_dashboard=False, log_to_driver=False, runtime_env=workers)
 
 
