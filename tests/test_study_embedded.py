@@ -78,6 +78,7 @@ connect(None)
 import ray
 from ray._private.worker import global_worker
 print(sorted({n["NodeManagerAddress"] for n in ray.nodes()}), global_worker.node.gcs_address)
+ray.shutdown()
 """
 
 
