@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 
+import pandas as pd
 import pytest
 
 from oymb.experiments.jobs import identity, same_job
@@ -72,3 +73,48 @@ def test_make_starts_every_process_on_the_kernels_of_its_mode(tmp_path, mode):
     lines = made.read_text().splitlines()
     assert lines[0] == f"export OYMB_KERNELS := {mode}"
     assert lines[1:] == ([f"export {k} := {v}" for k, v in PINNED.items()] if mode == "pinned" else [])
+
+
+OUTER = {"ATEN_CPU_CAPABILITY": "default", "MKL_CBWR": "AUTO", "ONEDNN_MAX_CPU_ISA": "SSE41"}
+"""Other kernel settings a user's shell may hold: each changes a native job's bytes here."""
+SMALL = ("robo-medium", 2, 6)  # task, runs, episodes: a job whose bytes follow the kernels
+
+
+def cli_csv(out, **env: str) -> bytes:
+    task, runs, episodes = SMALL
+    done = subprocess.run([sys.executable, "-m", "oymb", "train", "--task", task, "--runs", str(runs),
+                           "--episodes", str(episodes), "--out", str(out)],
+                          capture_output=True, text=True, env={**CLEAN, **env})
+    assert done.returncode == 0, done.stderr
+    return (out / f"{task}.csv").read_bytes()
+
+
+def test_kernel_settings_in_the_outer_environment_change_no_byte_of_a_job(tmp_path):
+    """In the CLI, in a study job on the embedded Ray and in a notebook job: a pinned job's CSV is
+    this process's (pinned) bytes whatever the shell says, where native kernels would differ."""
+    from study_helpers import ROOT, one_process, study_file
+
+    from oymb.experiments.result_files import csv_bytes
+
+    task, runs, episodes = SMALL
+    config = TrainConfig(task, runs=runs, episodes=episodes).resolve()
+    pinned = csv_bytes(one_process(config))
+    assert cli_csv(tmp_path / "native", OYMB_KERNELS="native", **OUTER) != pinned  # they matter
+    assert cli_csv(tmp_path / "cli", **OUTER) == pinned
+
+    path = study_file(tmp_path, f'[cells.c]\ntask = "{task}"\nruns = {runs}\nepisodes = {episodes}\n')
+    study = subprocess.run([sys.executable, "-m", "oymb", "study", str(path), "--out", str(tmp_path / "s")],
+                           capture_output=True, text=True, env={**CLEAN, **OUTER}, timeout=600)
+    assert study.returncode == 0, study.stderr
+    frame = pd.read_csv(tmp_path / "s" / "c" / "c.csv.gz")[list(one_process(config).columns)]
+    assert csv_bytes(frame) == pinned
+
+    notebook = subprocess.run([sys.executable, "-m", "papermill", "--no-progress-bar", "-k", "python3",
+                               str(ROOT / "notebooks" / "task.ipynb"), str(tmp_path / "task.ipynb"),
+                               "-p", "task", task, "-p", "runs", str(runs), "-p", "episodes",
+                               str(episodes), "-p", "root", str(tmp_path / "nb")],
+                              capture_output=True, text=True, env={**CLEAN, **OUTER}, timeout=600)
+    assert notebook.returncode == 0, notebook.stderr
+    assert (tmp_path / "nb" / "results" / f"{task}.csv").read_bytes() == pinned
+    made = json.loads((tmp_path / "nb" / "results" / f"{task}.json").read_text())
+    assert made["kernels"] == {"mode": "pinned", **PINNED}

@@ -5,8 +5,8 @@ smallest that still has every part: runs split into jobs, a HER arm shared by tw
 one job per SB3 run."""
 
 import hashlib
-import os
 import json
+import os
 import subprocess
 import sys
 
