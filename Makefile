@@ -35,7 +35,7 @@ SB3_SOURCES := oymb/integrations/sb3.py oymb/integrations/sb3_pools.py oymb/core
 	oymb/core/checks.py oymb/core/box.py oymb/core/registry.py oymb/experiments/sb3_runner.py oymb/kernels.py \
 	oymb/envs/tasks.py oymb/envs/bitflip.py oymb/envs/goal_envs.py oymb/envs/robo.py
 
-.PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo bench clean-smoke
+.PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo why-pilot bench clean-smoke
 .DELETE_ON_ERROR:
 
 # torch through pip, which reads this machine's pip settings (here a CPU build on disk, where uv
@@ -197,6 +197,11 @@ $(eval $(call job,data,fidelity,notebooks/study.ipynb,studies/fidelity.toml $(ca
 	oymb/experiments/study.py $(ANALYSIS_SOURCES) \
 	$(sort $(wildcard data/fidelity/*/*.csv.gz data/fidelity/*/*.json)),$(FIDELITY_WRITES),\
 	-p root data -p study studies/fidelity.toml -p out data/fidelity -p prefix fidelity))
+
+# exploratory: the why-study's pilot (studies/why-pilot.toml; docs/design.md, "When and why: the pilot"),
+# the cost of a run and where both agents learn, measured before studies/why.toml fixes its cells
+why-pilot: | $(STAMP)
+	$(PY) -m oymb study studies/why-pilot.toml --out data/why-pilot $(STUDY_ARGS)
 
 # exploratory: rl-baselines3-zoo reproduced before comparing (studies/zoo.toml; REPORT.md, "rl-baselines3-zoo")
 zoo: | $(STAMP)
