@@ -121,3 +121,32 @@ def test_the_cluster_file_reads_as_the_zoos_three_harder_fetch_tasks():
     for cell in cells:  # the entries' own budgets (timesteps 0) at batch 2048
         assert cell.config.timesteps == 0 and entry("tqc", cell.config.env)["batch_size"] == 2048
     assert [entry("tqc", c.config.env)["n_timesteps"] for c in cells] == [1e6, 1e6, 3e6]
+
+
+def test_a_maze_reports_success_under_the_key_every_recorder_reads():
+    import gymnasium as gym
+    import gymnasium_robotics
+
+    from oymb.integrations.zoo.wrappers import IsSuccess
+
+    gym.register_envs(gymnasium_robotics)
+    env = IsSuccess(gym.make("PointMaze_UMaze-v3", continuing_task=False))
+    _, info = env.reset(seed=0)
+    assert info["is_success"] == float(info["success"])
+    for _ in range(20):
+        *_, info = env.step(env.action_space.sample())
+        assert info["is_success"] == float(info["success"])
+    env.close()
+
+
+def test_a_zoo_cell_on_a_task_without_an_entry_takes_another_entry_and_a_wrapper():
+    """PointMaze at the FetchReach TQC entry: its episodes and greedy evaluations are recorded."""
+    config = small_cell(env="PointMaze_UMaze-v3", entry="FetchReach-v4", variants=["her"], timesteps=700,
+                        eval_freq=350, env_kwargs={"continuing_task": False},
+                        hyperparams={"learning_starts": 400,  # past its first episode (300 steps at most)
+                                     "env_wrapper": "oymb.integrations.zoo.wrappers.IsSuccess"})
+    rows, steps = zoo_runner.train(config)
+    evaluations = rows[rows.phase == "eval"]
+    assert steps == 700 and (rows.phase == "train").any()
+    assert list(evaluations.timesteps) == [350, 700]
+    assert evaluations.eval_success.between(0, 1).all()  # the wrapper's key: not NaN

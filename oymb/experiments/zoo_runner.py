@@ -33,6 +33,7 @@ import pandas as pd
 from oymb.core.checks import check_counts
 from oymb.core.registry import load
 from oymb.experiments import sb3_runner
+from oymb.integrations.zoo import wrappers  # noqa: F401 (what env_wrapper may name, in the fingerprint)
 
 VARIANTS = tuple(sb3_runner.VARIANTS)
 OYMB_SETTINGS = sb3_runner.OYMB_SETTINGS
