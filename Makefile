@@ -202,6 +202,12 @@ $(eval $(call job,data,fidelity,notebooks/study.ipynb,studies/fidelity.toml $(ca
 # the cost of a run and where both agents learn, measured before studies/why.toml fixes its cells
 why-pilot: | $(STAMP)
 	$(PY) -m oymb study studies/why-pilot.toml --out data/why-pilot $(STUDY_ARGS)
+	$(MAKE) data/notebooks/why_pilot.ipynb
+
+$(eval $(call job,data,why_pilot,notebooks/why_pilot.ipynb,studies/why-pilot.toml $(call code_file,why-pilot,--study studies/why-pilot.toml) \
+	oymb/analysis/why.py oymb/analysis/report.py oymb/experiments/result_files.py oymb/experiments/study.py \
+	$(sort $(wildcard data/why-pilot/*/*.csv.gz data/why-pilot/*/*.json)),tables/why_pilot.csv tables/why_pilot.md,\
+	-p root data -p study studies/why-pilot.toml -p out data/why-pilot))
 
 # exploratory: rl-baselines3-zoo reproduced before comparing (studies/zoo.toml; REPORT.md, "rl-baselines3-zoo")
 zoo: | $(STAMP)

@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from oymb.analysis.why import PREDICTORS, cell_facts, gain_table, ordering
+from oymb.analysis.why import PREDICTORS, cell_facts, gain_table, ordering, pilot_table
 
 
 def cell(her_finals, oymb_finals, her_share=0.1, oymb_share=0.3, episodes=4):
@@ -55,3 +55,17 @@ def test_a_cell_without_both_arms_or_whose_her_never_succeeds_has_no_gain():
     lone = cell([1, 1], [1, 1]).query("variant == 'her'")
     table = gain_table({("s", "lone"): (lone, None), ("s", "floor"): (cell([0, 0], [1, 2]), None)})
     assert list(table.cell) == ["floor"] and np.isnan(table.gain[0])
+
+
+def test_the_pilot_table_says_who_learned_and_what_a_run_cost():
+    frame = cell([0, 0], [1, 3])
+    diagnostics = pd.DataFrame({"variant": ["oymb"] * 4, "run": [0, 0, 1, 1],
+                                "eval_success": [0.0, 0.5, np.nan, 1.0]})
+    jobs = {"c": [{"arm": "robo-hard-her-0a1b2c3d4e", "wall_time_s": 10.0},
+                  {"arm": "robo-hard-oymb-0a1b2c3d4e", "wall_time_s": 30.0},
+                  {"arm": "robo-hard-oymb-real-0a1b2c3d4e", "wall_time_s": 99.0}]}  # another variant's
+    table = pilot_table({"c": (frame, diagnostics)}, jobs).set_index("variant")
+    assert table.runs_learning.to_dict() == {"her": 0, "oymb": 2}
+    assert table.final_mean["oymb"] == 2 and table.last_eval_success["oymb"] == pytest.approx(0.75)
+    assert np.isnan(table.last_eval_success["her"])
+    assert table.seconds_per_run.to_dict() == {"her": 5.0, "oymb": 15.0}

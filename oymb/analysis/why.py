@@ -12,6 +12,8 @@ is Spearman's rank correlation (``scipy.stats.spearmanr``) over the cells that h
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pandas as pd
 from scipy import stats
@@ -91,3 +93,28 @@ def ordering(table: pd.DataFrame) -> pd.DataFrame:
     found = pd.DataFrame(rows)
     return found.sort_values("spearman_rho", key=np.abs, ascending=False, na_position="last",
                              kind="stable").reset_index(drop=True)
+
+
+def pilot_table(cells: dict[str, tuple[pd.DataFrame, pd.DataFrame | None]], jobs: dict[str, list[dict]],
+                rate: float = 0.0) -> pd.DataFrame:
+    """The pilot's question per cell and variant: did it learn something, and what does a run
+    cost? Runs; mean final training successes; runs with any training success; the mean of each
+    run's last greedy evaluation success (NaN without evaluation); job-seconds per run (``jobs``:
+    each cell's JSON ``jobs`` records, a job's wall time spread over the runs it trained)."""
+    rows = []
+    for name, (frame, diagnostics) in cells.items():
+        finals = _finals(frame)
+        for variant in frame.variant.unique():
+            mine = finals[variant]
+            last_eval = np.nan
+            if diagnostics is not None and "eval_success" in diagnostics.columns:
+                evaluated = diagnostics[(diagnostics.variant == variant) & diagnostics.eval_success.notna()]
+                if len(evaluated):
+                    last_eval = float(evaluated.groupby("run").eval_success.last().mean())
+            arm = re.compile(rf"-{re.escape(variant)}-[0-9a-f]+$")  # an arm's folder: ...-<variant>-<hash>
+            times = [j["wall_time_s"] for j in jobs.get(name, []) if arm.search(j["arm"])]
+            rows.append({"cell": name, "variant": variant, "runs": len(mine),
+                         "final_mean": float(mine.mean()), "runs_learning": int((mine > rate).sum()),
+                         "last_eval_success": last_eval,
+                         "seconds_per_run": sum(times) / len(mine) if times else np.nan})
+    return pd.DataFrame(rows)
