@@ -35,7 +35,7 @@ SB3_SOURCES := oymb/integrations/sb3.py oymb/integrations/sb3_pools.py oymb/core
 	oymb/core/checks.py oymb/core/box.py oymb/core/registry.py oymb/experiments/sb3_runner.py oymb/kernels.py \
 	oymb/envs/tasks.py oymb/envs/bitflip.py oymb/envs/goal_envs.py oymb/envs/robo.py
 
-.PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo why-pilot bench clean-smoke
+.PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo why-pilot zoo-maze-pilot bench clean-smoke
 .DELETE_ON_ERROR:
 
 # torch through pip, which reads this machine's pip settings (here a CPU build on disk, where uv
@@ -213,6 +213,10 @@ $(eval $(call job,data,why_pilot,notebooks/why_pilot.ipynb,studies/why-pilot.tom
 zoo: | $(STAMP)
 	$(PY) -m oymb study studies/zoo.toml --out data/zoo $(STUDY_ARGS)
 	$(MAKE) data/notebooks/zoo.ipynb
+
+# exploratory: which maze is the zoo's second task (studies/zoo-maze-pilot.toml): cost and a floor
+zoo-maze-pilot: | $(STAMP)
+	$(PY) -m oymb study studies/zoo-maze-pilot.toml --out data/zoo-maze-pilot $(STUDY_ARGS)
 
 ZOO_WRITES := figures/zoo_evaluations.png $(foreach t,runs summary comparison,tables/zoo_$(t).csv tables/zoo_$(t).md)
 $(eval $(call job,data,zoo,notebooks/zoo.ipynb,studies/zoo.toml $(call code_file,zoo,--study studies/zoo.toml) \
