@@ -70,4 +70,6 @@ def test_the_committed_data_stays_small():
         return path.is_file() and path.relative_to(DATA).parts[1:2] != ("jobs",)
 
     size = sum(p.stat().st_size for p in DATA.rglob("*") if committed(p))
-    assert size < 30 * 2**20
+    # about 30 MiB of results and notebooks, and since every job writes its diagnostics beside its
+    # results (docs/design.md, "Instruments") about 20 MiB of those, LunarLander's the most
+    assert size < 64 * 2**20

@@ -72,7 +72,7 @@ def test_no_line_outside_the_provenance_table_names_a_commit_or_tells_history():
 
 
 def test_the_checks_catch_what_they_are_for():
-    assert not shown(("1.4", "1.12", "1.78")) and shown(("1.4", "1.12", "1.77"))
+    assert not shown(("1.16", "0.93", "1.46")) and shown(("1.16", "0.93", "1.45"))
     assert INTERVAL.findall("OYMB 0.314x [0.161, 0.641], and") == [("0.314", "0.161", "0.641")]
     assert PAIR.findall("(HER 49.6, OYMB 15.6;") == [("49.6", "15.6")]
     assert HASH.search("at `8fc6884`") and not HASH.search("a decade of 2000 seeds, ba")
