@@ -49,7 +49,14 @@ def run(copy: Path, *args: str, check: bool = True) -> subprocess.CompletedProce
 
 
 def files(root: Path) -> dict[str, bytes]:
-    return {p.relative_to(root).as_posix(): p.read_bytes() for p in root.rglob("*") if p.is_file()}
+    """What git would see under ``root`` (data/): not what .gitignore leaves out, make's freshness
+    stamps (``.make/*.stale``), the study locks and the studies' job caches (``*/jobs/``)."""
+    def kept(path: Path) -> bool:
+        parts = path.relative_to(root).parts
+        return not (path.suffix == ".stale" or path.name.endswith(".lock") or parts[1:2] == ("jobs",))
+
+    return {p.relative_to(root).as_posix(): p.read_bytes()
+            for p in root.rglob("*") if p.is_file() and kept(p)}
 
 
 def test_a_new_sampler_with_its_own_setting_leaves_every_committed_result_valid(tmp_path):
