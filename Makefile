@@ -205,7 +205,7 @@ why-pilot: | $(STAMP)
 	$(MAKE) data/notebooks/why_pilot.ipynb
 
 $(eval $(call job,data,why_pilot,notebooks/why_pilot.ipynb,studies/why-pilot.toml $(call code_file,why-pilot,--study studies/why-pilot.toml) \
-	oymb/analysis/why.py oymb/analysis/report.py oymb/experiments/result_files.py oymb/experiments/study.py \
+	oymb/analysis/why.py oymb/analysis/confirm_report.py oymb/analysis/report.py oymb/experiments/result_files.py oymb/experiments/study.py \
 	$(sort $(wildcard data/why-pilot/*/*.csv.gz data/why-pilot/*/*.json)),tables/why_pilot.csv tables/why_pilot.md,\
 	-p root data -p study studies/why-pilot.toml -p out data/why-pilot))
 

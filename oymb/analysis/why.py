@@ -18,6 +18,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from oymb.analysis.confirm_report import finals as run_finals
+
 PREDICTORS = {
     "her_success_rate": "HER's real-goal successes per episode",
     "her_batch_share": "HER's share of successful tuples in a minibatch",
@@ -31,11 +33,6 @@ BATCH_SHARE = ("nonzero_fraction", "batch_success")
 """The successful share of a minibatch: the lockstep runner's column, then Stable-Baselines3's."""
 
 
-def _finals(frame: pd.DataFrame) -> pd.Series:
-    runs = frame.sort_values(["variant", "run"], kind="stable").groupby(["variant", "run"])
-    return runs.cumulative_successes.last()
-
-
 def _share(frame: pd.DataFrame) -> float:
     column = next((c for c in BATCH_SHARE if c in frame.columns), None)
     return float(frame[column].mean()) if column else np.nan
@@ -44,9 +41,9 @@ def _share(frame: pd.DataFrame) -> float:
 def cell_facts(frame: pd.DataFrame, diagnostics: pd.DataFrame | None = None,
                variant: str = "oymb", baseline: str = "her") -> dict:
     """One cell's gain and candidates, from its rows (and its diagnostics, where it has them)."""
-    finals = _finals(frame)
-    runs = finals[variant].index.intersection(finals[baseline].index)
-    base, treated = finals[baseline][runs].to_numpy(float), finals[variant][runs].to_numpy(float)
+    paired = run_finals(frame)[[baseline, variant]].dropna()
+    runs = paired.index
+    base, treated = paired[baseline].to_numpy(float), paired[variant].to_numpy(float)
     her, oymb = frame[frame.variant == baseline], frame[frame.variant == variant]
     facts = {
         "runs": len(runs),
@@ -103,9 +100,9 @@ def pilot_table(cells: dict[str, tuple[pd.DataFrame, pd.DataFrame | None]], jobs
     each cell's JSON ``jobs`` records, a job's wall time spread over the runs it trained)."""
     rows = []
     for name, (frame, diagnostics) in cells.items():
-        finals = _finals(frame)
+        finals = run_finals(frame)
         for variant in frame.variant.unique():
-            mine = finals[variant]
+            mine = finals[variant].dropna()
             last_eval = np.nan
             if diagnostics is not None and "eval_success" in diagnostics.columns:
                 evaluated = diagnostics[(diagnostics.variant == variant) & diagnostics.eval_success.notna()]
