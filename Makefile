@@ -119,7 +119,7 @@ SB3_CELLS := $(foreach c,final future,study-sb3/sb3-bitflip-15-$(c))
 # freshness check, and so the notebook, waits for SB3_AFTER (targets), which may write those cells
 define pipeline
 $(foreach t,$(TASKS),$(eval $(call job,$(1),task-$(t),notebooks/task.ipynb,$(TRAINING_SOURCES),\
-	results/$(t).csv results/$(t).json results/$(t).diagnostics.csv.gz,-p root $(1) -p task $(t) $(2))))
+	results/$(t).csv.gz results/$(t).json results/$(t).diagnostics.csv.gz,-p root $(1) -p task $(t) $(2))))
 $(eval $(call job,$(1),figure1,notebooks/figure1.ipynb,$(TRAINING_SOURCES) oymb/analysis/diagnostics.py \
 	$(ANALYSIS_SOURCES),$(FIGURE1_WRITES),-p root $(1) $(3)))
 $(eval $(call job,$(1),robo,notebooks/robo.ipynb,oymb/envs/robo.py $(ANALYSIS_SOURCES),$(ROBO_WRITES),-p root $(1)))

@@ -2,6 +2,7 @@
 when a write fails (README, "Resuming")."""
 
 import errno
+import gzip
 import hashlib
 import json
 import pickle
@@ -23,7 +24,7 @@ from oymb.training.config import TrainConfig
 
 @pytest.fixture(scope="module")
 def uninterrupted(uninterrupted_run) -> bytes:
-    return (uninterrupted_run / "robo-medium.csv").read_bytes()
+    return (uninterrupted_run / "robo-medium.csv.gz").read_bytes()
 
 
 @pytest.fixture(scope="module")
@@ -79,7 +80,7 @@ def test_a_damaged_chain_resumes_from_the_last_good_checkpoint_to_the_same_resul
     assert "Traceback" not in result.stderr
     said = [line for line in result.stderr.splitlines() if "resuming from the checkpoint before it" in line]
     assert len(said) == 1 and CHECKPOINT in said[0] and "episodes done" in said[0]
-    assert (out / "robo-medium.csv").read_bytes() == uninterrupted
+    assert (out / "robo-medium.csv.gz").read_bytes() == uninterrupted
 
 
 def damage_the_first_file(out, files):
@@ -94,9 +95,9 @@ def test_a_chain_with_no_verified_checkpoint_stops_with_one_line_then_starts_ove
     assert result.returncode == 2 and result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
     assert "no checkpoint" in result.stderr and "verifies" in result.stderr
     assert "--replace-stale" in result.stderr
-    assert not (out / "robo-medium.csv").exists()
+    assert not (out / "robo-medium.csv.gz").exists()
     again = run_cli(out, "--replace-stale")
-    assert again.returncode == 0 and (out / "robo-medium.csv").read_bytes() == uninterrupted
+    assert again.returncode == 0 and (out / "robo-medium.csv.gz").read_bytes() == uninterrupted
 
 
 class Planted:
@@ -139,14 +140,14 @@ def test_a_second_trainer_on_the_same_out_exits_2_and_the_first_finishes(tmp_pat
     assert second.returncode == 2 and second.stderr.count("\n") == 1
     assert str(tmp_path) in second.stderr and f"process {first.pid}" in second.stderr
     assert first.wait(timeout=300) == 0
-    assert (tmp_path / "robo-medium.csv").read_bytes() == uninterrupted
+    assert (tmp_path / "robo-medium.csv.gz").read_bytes() == uninterrupted
 
 
 def test_a_killed_trainers_lock_does_not_block_the_next(tmp_path, uninterrupted):
     assert kill_after(tmp_path, 1, signal.SIGKILL) == -signal.SIGKILL
     result = run_cli(tmp_path)
     assert result.returncode == 0, result.stderr
-    assert (tmp_path / "robo-medium.csv").read_bytes() == uninterrupted
+    assert (tmp_path / "robo-medium.csv.gz").read_bytes() == uninterrupted
 
 
 def failing_fsync(monkeypatch, allowed: int):
@@ -170,7 +171,7 @@ CONFIG = TrainConfig("robo-easy", runs=1, episodes=6)
 def expected(tmp_path_factory) -> bytes:
     out = tmp_path_factory.mktemp("expected")
     train(CONFIG, out, progress=False)
-    return (out / "robo-easy.csv").read_bytes()
+    return (out / "robo-easy.csv.gz").read_bytes()
 
 
 def finished_neighbour(out: Path) -> dict:
@@ -191,7 +192,7 @@ def test_a_failed_checkpoint_write_keeps_the_previous_checkpoint_and_results(tmp
     assert len(manifest_of(tmp_path)["files"]) == 1  # the previous checkpoint, intact
     assert {p.name: p.read_bytes() for p in tmp_path.glob("robo-medium.*")} == neighbour
     train(CONFIG, tmp_path, progress=False)
-    assert (tmp_path / "robo-easy.csv").read_bytes() == expected
+    assert (tmp_path / "robo-easy.csv.gz").read_bytes() == expected
 
 
 def manifest_of(out: Path) -> dict:
@@ -211,21 +212,63 @@ def test_a_failed_result_write_loses_nothing_and_names_the_path(tmp_path, monkey
     with pytest.raises(JobError, match=r"could not write .*robo-easy\.json: No space left on device"):
         train(CONFIG, tmp_path, progress=False, checkpoint_every=0)
     monkeypatch.undo()
-    assert not (tmp_path / "robo-easy.csv").exists()  # never a CSV without its JSON
+    assert not (tmp_path / "robo-easy.csv.gz").exists()  # never a CSV without its JSON
     assert (tmp_path / ".robo-easy.checkpoint" / "manifest.json").exists()  # kept for a resume
     assert {p.name: p.read_bytes() for p in tmp_path.glob("robo-medium.*")} == neighbour
     train(CONFIG, tmp_path, progress=False)
-    assert (tmp_path / "robo-easy.csv").read_bytes() == expected
+    assert (tmp_path / "robo-easy.csv.gz").read_bytes() == expected
 
 
 def test_the_report_refuses_an_edited_results_csv(tmp_path):
     train(CONFIG, tmp_path, progress=False)
     assert len(load_results(tmp_path, tasks=("robo-easy",))) == 2 * 6
-    csv = tmp_path / "robo-easy.csv"
+    csv = tmp_path / "robo-easy.csv.gz"
     frame = pd.read_csv(csv)
-    lines = csv.read_text().splitlines()
+    lines = gzip.decompress(csv.read_bytes()).decode().splitlines()
     lines[1] = lines[1].replace(f",{frame.steps[0]},", f",{frame.steps[0] + 1},", 1)
-    csv.write_text("\n".join(lines) + "\n")
+    csv.write_bytes(gzip.compress(("\n".join(lines) + "\n").encode(), mtime=0))
     with pytest.raises(ResultError) as error:
         load_results(tmp_path, tasks=("robo-easy",))
-    assert "\n" not in str(error.value) and "robo-easy.csv does not match" in str(error.value)
+    assert "\n" not in str(error.value) and "robo-easy.csv.gz does not match" in str(error.value)
+
+
+def plain_result(out: Path, expected: bytes) -> bytes:
+    """``out``'s robo-easy result as an earlier version saved it: a plain CSV, its JSON recording
+    the plain file's SHA-256. Returns the plain bytes."""
+    plain = gzip.decompress(expected)
+    (out / "robo-easy.csv").write_bytes(plain)
+    (out / "robo-easy.csv.gz").unlink()
+    meta = json.loads((out / "robo-easy.json").read_text())
+    meta["csv_sha256"] = hashlib.sha256(plain).hexdigest()
+    (out / "robo-easy.json").write_text(json.dumps(meta))
+    return plain
+
+
+def test_a_plain_csv_result_is_compressed_not_retrained(tmp_path, expected, capfd, monkeypatch):
+    train(CONFIG, tmp_path, progress=False)
+    before = json.loads((tmp_path / "robo-easy.json").read_text())
+    plain = plain_result(tmp_path, expected)
+    import oymb.training.trainer
+
+    monkeypatch.setattr(oymb.training.trainer.LockstepTrainer, "run", lambda *a: pytest.fail("retrained"))
+    frame = train(CONFIG, tmp_path, progress=False)
+    assert "compressed its plain results" in capfd.readouterr().err
+    assert not (tmp_path / "robo-easy.csv").exists()
+    assert (tmp_path / "robo-easy.csv.gz").read_bytes() == expected  # the bytes a fresh run writes
+    assert gzip.decompress(expected) == plain and len(frame) == 2 * 6
+    after = json.loads((tmp_path / "robo-easy.json").read_text())
+    assert after == {**before, "compressed": {"csv_sha256_plain": hashlib.sha256(plain).hexdigest(),
+                                              "git_commit": before["provenance"]["git_commit"]}}
+    assert len(load_results(tmp_path, tasks=("robo-easy",))) == 2 * 6
+
+
+def test_a_damaged_plain_csv_result_is_left_as_it_is(tmp_path, expected):
+    train(CONFIG, tmp_path, progress=False)
+    plain = bytearray(plain_result(tmp_path, expected))
+    plain[-2] ^= 1
+    (tmp_path / "robo-easy.csv").write_bytes(bytes(plain))
+    meta = (tmp_path / "robo-easy.json").read_bytes()
+    with pytest.raises(JobError, match=r"robo-easy\.csv does not match .* restore it or train it again"):
+        train(CONFIG, tmp_path, progress=False)
+    assert (tmp_path / "robo-easy.csv").read_bytes() == bytes(plain)
+    assert (tmp_path / "robo-easy.json").read_bytes() == meta

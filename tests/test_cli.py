@@ -43,7 +43,7 @@ print("torch" in sys.modules)
 def test_train_writes_the_tidy_csv_and_provenance_json(tmp_path):
     out = tmp_path / "x"
     assert main(["train", "--task", "robo-easy", "--runs", "2", "--episodes", "4", "--out", str(out)]) == 0
-    frame = pd.read_csv(out / "robo-easy.csv")
+    frame = pd.read_csv(out / "robo-easy.csv.gz")
     assert set(REQUIRED) <= set(frame.columns) and list(frame.columns) == COLUMNS
     assert len(frame) == 2 * 2 * 4
     assert set(frame.variant) == {"her", "oymb"} and set(frame.run) == {0, 1}

@@ -13,7 +13,7 @@ def test_every_task_is_committed_at_paper_scale_with_provenance():
     commits = set()
     for name in PAPER_TASKS:
         task = TASKS[name]
-        frame = pd.read_csv(DATA / "results" / f"{name}.csv")
+        frame = pd.read_csv(DATA / "results" / f"{name}.csv.gz")
         meta = json.loads((DATA / "results" / f"{name}.json").read_text())
         assert meta["config"]["runs"] == task.runs and meta["config"]["episodes"] == task.episodes
         counts = frame.groupby(["variant", "run"]).episode.nunique()

@@ -2,6 +2,7 @@
 imports oymb, recorded in every result, and part of a result's identity, so a result made on
 native kernels is never taken for a pinned one."""
 
+import gzip
 import json
 import os
 import subprocess
@@ -86,7 +87,7 @@ def cli_csv(out, **env: str) -> bytes:
                            "--episodes", str(episodes), "--out", str(out)],
                           capture_output=True, text=True, env={**CLEAN, **env})
     assert done.returncode == 0, done.stderr
-    return (out / f"{task}.csv").read_bytes()
+    return gzip.decompress((out / f"{task}.csv.gz").read_bytes())
 
 
 def test_kernel_settings_in_the_outer_environment_change_no_byte_of_a_job(tmp_path):
@@ -115,6 +116,6 @@ def test_kernel_settings_in_the_outer_environment_change_no_byte_of_a_job(tmp_pa
                                str(episodes), "-p", "root", str(tmp_path / "nb")],
                               capture_output=True, text=True, env={**CLEAN, **OUTER}, timeout=600)
     assert notebook.returncode == 0, notebook.stderr
-    assert (tmp_path / "nb" / "results" / f"{task}.csv").read_bytes() == pinned
+    assert gzip.decompress((tmp_path / "nb" / "results" / f"{task}.csv.gz").read_bytes()) == pinned
     made = json.loads((tmp_path / "nb" / "results" / f"{task}.json").read_text())
     assert made["kernels"] == {"mode": "pinned", **PINNED}

@@ -88,11 +88,11 @@ def results(copy: Copy) -> Path:
 
 
 def test_a_removed_task_retrains_alone_and_the_report_follows(built):
-    for suffix in (".csv", ".json"):
+    for suffix in (".csv.gz", ".json"):
         (results(built) / f"mountaincar{suffix}").unlink()
     out, ran = built.make()
     assert ran == {"task-mountaincar", "report"}
-    assert out == f"{ROOT}/results/mountaincar.csv: missing; rebuilding task-mountaincar\n"
+    assert out == f"{ROOT}/results/mountaincar.csv.gz: missing; rebuilding task-mountaincar\n"
     assert built.make() == ("", set())
 
 
@@ -106,13 +106,13 @@ def test_removed_results_retrain_every_job_that_writes_them(built):
 
 
 def test_a_damaged_csv_is_named_in_one_line_and_only_its_task_rebuilds(built):
-    csv = results(built) / "robo-hard.csv"
+    csv = results(built) / "robo-hard.csv.gz"
     data = bytearray(csv.read_bytes())
     data[3] ^= 1
     csv.write_bytes(bytes(data))
     out, ran = built.make()
     assert out.splitlines() == [
-        f"{ROOT}/results/robo-hard.csv: its SHA-256 does not match the one recorded in "
+        f"{ROOT}/results/robo-hard.csv.gz: its SHA-256 does not match the one recorded in "
         f"{ROOT}/.make/task-robo-hard.json (edited or damaged); rebuilding task-robo-hard"]
     assert ran == {"task-robo-hard", "report"}
 

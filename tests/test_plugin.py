@@ -77,7 +77,7 @@ def test_a_new_sampler_with_its_own_setting_leaves_every_committed_result_valid(
     out = copy / "trained"
     run(copy, sys.executable, "-m", "oymb", "train", "--task", "robo-easy", "--runs", "2", "--episodes", "3",
         "--variants", "her,oymb,oymb-cap", "--reuse-cap", "0.5", "--out", str(out))
-    frame = pd.read_csv(out / "robo-easy.csv")
+    frame = pd.read_csv(out / "robo-easy.csv.gz")
     assert list(frame.variant.unique()) == ["her", "oymb", "oymb-cap"]
     refused = run(copy, sys.executable, "-m", "oymb", "train", "--task", "robo-easy", "--reuse-cap", "0",
                   "--variants", "oymb-cap", "--out", str(tmp_path / "no"), check=False)

@@ -27,11 +27,11 @@ def uninterrupted(uninterrupted_run, tmp_path_factory) -> Path:
 @pytest.mark.parametrize("checkpoints", [1, 4, 10], ids=["early", "mid", "late"])
 def test_sigkill_then_resume_gives_the_same_bytes(tmp_path, uninterrupted, checkpoints):
     assert kill_after(tmp_path, checkpoints, signal.SIGKILL) == -signal.SIGKILL
-    assert not (tmp_path / "robo-medium.csv").exists()  # no result passes for a finished one
+    assert not (tmp_path / "robo-medium.csv.gz").exists()  # no result passes for a finished one
     assert checkpoint_files(tmp_path) >= 1
     assert run_cli(tmp_path).returncode == 0
-    expected = uninterrupted / "robo-medium.csv"
-    assert (tmp_path / "robo-medium.csv").read_bytes() == expected.read_bytes()
+    expected = uninterrupted / "robo-medium.csv.gz"
+    assert (tmp_path / "robo-medium.csv.gz").read_bytes() == expected.read_bytes()
     ours = json.loads((tmp_path / "robo-medium.json").read_text())
     theirs = json.loads((uninterrupted / "robo-medium.json").read_text())
     assert ours["config"] == theirs["config"] and ours["agent_steps"] == theirs["agent_steps"]
@@ -42,8 +42,8 @@ def test_sigkill_then_resume_gives_the_same_bytes(tmp_path, uninterrupted, check
 def test_sigint_and_sigterm_checkpoint_then_resume(tmp_path, uninterrupted, sig):
     assert kill_after(tmp_path, 2, sig) == 128 + sig
     assert run_cli(tmp_path).returncode == 0
-    expected = (uninterrupted / "robo-medium.csv").read_bytes()
-    assert (tmp_path / "robo-medium.csv").read_bytes() == expected
+    expected = (uninterrupted / "robo-medium.csv.gz").read_bytes()
+    assert (tmp_path / "robo-medium.csv.gz").read_bytes() == expected
 
 
 def test_a_checkpoint_from_another_config_is_refused(tmp_path):
@@ -55,11 +55,11 @@ def test_a_checkpoint_from_another_config_is_refused(tmp_path):
 
 
 def test_finished_results_are_reused_and_never_overwritten_by_another_config(tmp_path, uninterrupted):
-    before = (uninterrupted / "robo-medium.csv").stat().st_mtime_ns
+    before = (uninterrupted / "robo-medium.csv.gz").stat().st_mtime_ns
     assert run_cli(uninterrupted).returncode == 0  # the same job: nothing to do
     result = run_cli(uninterrupted, "--lam", "0.5", "--lam-limit", "0.5")
     assert result.returncode == 2 and "different config" in result.stderr
-    assert (uninterrupted / "robo-medium.csv").stat().st_mtime_ns == before
+    assert (uninterrupted / "robo-medium.csv.gz").stat().st_mtime_ns == before
 
 
 BAD_INPUTS = [
@@ -88,7 +88,7 @@ def results_dir(tmp_path) -> Path:
     """An --out that already holds results, which bad input must not touch."""
     out = tmp_path / "results"
     out.mkdir()
-    (out / "robo-easy.csv").write_text("precious\n")
+    (out / "robo-easy.csv.gz").write_text("precious\n")
     (out / "robo-easy.json").write_text("{}\n")
     return out
 

@@ -67,7 +67,7 @@ def test_same_seed_same_csv_bytes(tmp_path):
     config = TrainConfig("mountaincar", runs=2, episodes=2)
     train(config, tmp_path / "a", progress=False)
     train(config, tmp_path / "b", progress=False)
-    a, b = (tmp_path / d / "mountaincar.csv" for d in "ab")
+    a, b = (tmp_path / d / "mountaincar.csv.gz" for d in "ab")
     assert a.read_bytes() == b.read_bytes()
     frame = pd.read_csv(a)
     assert list(frame.columns) == COLUMNS

@@ -29,7 +29,7 @@ def load_results(results_dir: Path | str, tasks=PAPER_TASKS) -> pd.DataFrame:
     """The tasks' per-episode results in one frame, each CSV checked against the SHA-256 its
     JSON records (``ResultError`` for one that was edited or damaged)."""
     folder = Path(results_dir)
-    return pd.concat([read_verified_csv(folder / f"{t}.csv", folder / f"{t}.json") for t in tasks],
+    return pd.concat([read_verified_csv(folder / f"{t}.csv.gz", folder / f"{t}.json") for t in tasks],
                      ignore_index=True)
 
 

@@ -3,14 +3,16 @@
 Its identity (config and code fingerprint: when saved results or a checkpoint are reused) is
 the jobs layer's, ``oymb.experiments.jobs``, which a study's jobs share.
 
-``train(config, out)`` writes ``<out>/<task>.csv`` and ``<out>/<task>.json`` when, and only when,
-every run has finished. While it trains it checkpoints into ``<out>/.<task>.checkpoint/`` every
-``checkpoint_every`` seconds and on SIGINT/SIGTERM; calling it again with the same config and
-``out`` resumes from the last verified checkpoint, bit for bit (README.md, "Resuming").
+``train(config, out)`` writes ``<out>/<task>.csv.gz`` (the rows, gzip-compressed) and
+``<out>/<task>.json`` when, and only when, every run has finished. While it trains it
+checkpoints into ``<out>/.<task>.checkpoint/`` every ``checkpoint_every`` seconds and on
+SIGINT/SIGTERM; calling it again with the same config and ``out`` resumes
+from the last verified checkpoint, bit for bit (README.md, "Resuming").
 """
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sys
@@ -26,8 +28,8 @@ from tqdm.auto import tqdm
 from oymb.experiments.checkpoint import CheckpointError, Checkpoints
 from oymb.experiments.jobs import identity, peak_memory_mib, same_job
 from oymb.experiments.lock import FolderLock, LockedError
-from oymb.experiments.provenance import provenance
-from oymb.experiments.result_files import ResultError, read_verified_csv, write_result
+from oymb.experiments.provenance import git_commit, provenance
+from oymb.experiments.result_files import ResultError, read_verified_csv, verified_csv, write_result
 from oymb.training.config import TrainConfig
 
 if TYPE_CHECKING:
@@ -51,7 +53,33 @@ class Interrupted(Exception):
 
 
 def result_paths(out: Path, task: str) -> tuple[Path, Path]:
-    return out / f"{task}.csv", out / f"{task}.json"
+    return out / f"{task}.csv.gz", out / f"{task}.json"
+
+
+def compress_plain_result(out: Path, task: str) -> bool:
+    """Rewrite results saved as a plain ``<task>.csv`` (as this trainer once wrote them) as
+    ``<task>.csv.gz``: the same rows, byte for byte once decompressed, and the same JSON but for the
+    SHA-256 it records, with ``compressed`` saying from what and by which commit (the plain file's
+    SHA-256, and ``git_commit``). Only a CSV that matches
+    its JSON is rewritten (``ResultError`` for one that does not, with no compressed file beside
+    it); the plain file goes last, so a write cut short is redone next time. Returns whether it
+    rewrote one."""
+    plain, meta = out / f"{task}.csv", out / f"{task}.json"
+    csv = result_paths(out, task)[0]
+    if not plain.exists():
+        return False
+    try:
+        verified_csv(plain, meta)
+    except ResultError:
+        if csv.exists():
+            return False  # a plain file left beside its compressed result: the JSON is the latter's
+        raise
+    saved = json.loads(meta.read_text())
+    payload = {k: v for k, v in saved.items() if k != "csv_sha256"}
+    compressed = {"csv_sha256_plain": saved["csv_sha256"], "git_commit": git_commit()}
+    write_result(csv, meta, plain.read_bytes(), {**payload, "compressed": compressed})
+    plain.unlink()
+    return True
 
 
 def check_out_dir(out: Path) -> None:
@@ -77,6 +105,8 @@ def finished_results(config: TrainConfig, out: Path, replace_stale: bool) -> pd.
         return None
     if same:
         try:
+            if compress_plain_result(out, config.task):
+                say(f"{config.task}: compressed its plain results in {out} to {csv.name}")
             return read_verified_csv(csv, meta)
         except ResultError as e:
             if not replace_stale:
