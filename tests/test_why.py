@@ -69,3 +69,137 @@ def test_the_pilot_table_says_who_learned_and_what_a_run_cost():
     assert table.final_mean["oymb"] == 2 and table.last_eval_success["oymb"] == pytest.approx(0.75)
     assert np.isnan(table.last_eval_success["her"])
     assert table.seconds_per_run.to_dict() == {"her": 5.0, "oymb": 15.0}
+
+
+WHY_STUDY = '''
+[defaults]
+seed = 50000
+variants = ["her", "oymb"]
+runs = 3
+eval_episodes = 1
+
+[cells.X-lockstep-bitflip]
+task = "bitflip-8"
+episodes = 40
+eval_every = 20
+
+[cells.X-sb3-bitflip]
+runner = "sb3"
+algo = "DQN"
+env = "BitFlippingEnv"
+env_kwargs = { n_bits = 4, continuous = false, max_steps = 4 }
+timesteps = 400
+eval_every = 200
+algo_kwargs = { learning_starts = 50 }
+
+[cells.S-target-update]
+task = "bitflip-8"
+episodes = 40
+eval_every = 20
+target_update = 50
+
+[cells.M-mountaincar]
+task = "mountaincar"
+episodes = 3
+eval_every = 3
+variants = ["her", "oymb", "oymb-real", "oymb-her"]
+
+[hypotheses.crossing]
+family = "crossing"
+text = "the agent or the task"
+cells = ["X-lockstep-bitflip", "X-sb3-bitflip"]
+compare = [["oymb", "her"]]
+
+[hypotheses.one-setting]
+family = "one setting"
+text = "one setting"
+cells = ["S-target-update"]
+compare = [["oymb", "her"]]
+
+[hypotheses.mountaincar]
+family = "mountaincar"
+text = "the parts"
+cells = ["M-mountaincar"]
+compare = [["oymb", "her"], ["oymb-real", "her"], ["oymb-her", "her"]]
+'''
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    """A small why-study trained and its notebook rendered into a data root of its own."""
+    import subprocess
+    import sys
+
+    from study_helpers import ROOT
+
+    root = tmp_path_factory.mktemp("why")
+    study = root / "why.toml"
+    study.write_text(WHY_STUDY)
+    data = root / "data"
+    trained = subprocess.run([sys.executable, "-m", "oymb", "study", str(study), "--out", str(data / "why")],
+                             capture_output=True, text=True, timeout=600)
+    assert trained.returncode == 0, trained.stderr
+    parameters = {"root": data, "study": study, "out": data / "why", "one_setting_base": "X-lockstep-bitflip",
+                  "repository": ROOT}
+    notebook = subprocess.run(
+        [sys.executable, "-m", "papermill", "--no-progress-bar", "-k", "python3",
+         str(ROOT / "notebooks" / "why.ipynb"), str(root / "why.ipynb"),
+         *[part for key, value in parameters.items() for part in ("-p", key, str(value))]],
+        capture_output=True, text=True, timeout=600, cwd=root)
+    assert notebook.returncode == 0, notebook.stderr[-3000:]
+    return study, data
+
+
+def test_the_why_notebook_renders_every_table_from_the_cells(rendered):
+    from oymb.analysis import why
+    from oymb.experiments.study import load_hypotheses
+
+    study, data = rendered
+    tables = data / "tables"
+    hypotheses = load_hypotheses(study)
+    cells = why.study_cells(study, data / "why")
+    verdicts = why.why_table(cells, hypotheses)
+    assert (data / "figures" / "why_gain.png").stat().st_size > 0
+    pd.testing.assert_frame_equal(pd.read_csv(tables / "why_verdicts.csv"), verdicts, check_dtype=False)
+    assert list(verdicts.family) == ["crossing", "crossing", "one setting", "mountaincar", "mountaincar",
+                                     "mountaincar"]
+    assert verdicts.variant_eval.notna().all() and verdicts.baseline_eval.notna().all()  # all evaluate
+    crossing = pd.read_csv(tables / "why_crossing.csv")
+    assert list(zip(crossing.agent, crossing.task)) == [("lockstep", "bitflip-8"),
+                                                        ("sb3", "BitFlippingEnv-4")]
+    settings = pd.read_csv(tables / "why_settings.csv")
+    assert list(settings.moved) == ["target_update=50"]
+    cost = pd.read_csv(tables / "why_cost.csv").set_index("family")
+    assert list(cost.index) == ["crossing", "one setting", "mountaincar", "all"]
+    assert cost.paired_runs.to_dict() == {"crossing": 6, "one setting": 3, "mountaincar": 3, "all": 12}
+    assert cost.jobs["crossing"] == 2 + 2 * 3  # a lockstep job per arm, an SB3 job per run
+    assert cost.job_hours["all"] == pytest.approx(cost.job_hours.drop("all").sum())
+    gains = pd.read_csv(tables / "why_gains.csv")
+    assert set(gains.study) == {"why"} and len(gains) == 4  # only this root's cells
+    assert set(pd.read_csv(tables / "why_ordering.csv").predictor) == set(PREDICTORS)
+
+
+def test_a_setting_moved_is_named_against_its_base_cell(tmp_path):
+    from oymb.analysis.why import agent_and_task, settings_moved
+    from oymb.experiments.study import load_study
+
+    path = tmp_path / "s.toml"
+    path.write_text('[cells.a]\ntask = "bitflip-8"\n[cells.b]\ntask = "bitflip-8"\nhidden = [64, 64]\n'
+                    'loss = "huber"\nruns = 3\n')
+    a, b = load_study(path)
+    assert settings_moved(b, a) == "hidden=64x64, loss=huber" and settings_moved(a, a) == "none"
+    assert agent_and_task(a) == ("lockstep", "bitflip-8")
+
+
+def test_leads_are_the_comparisons_with_a_verdict_or_an_interval_off_one_with_their_power():
+    from oymb.analysis.power import power, runs_for
+    from oymb.analysis.why import leads
+
+    table = pd.DataFrame({
+        "family": ["f", "f", "f"], "cell": ["a", "b", "c"], "variant": ["oymb"] * 3, "baseline": ["her"] * 3,
+        "ratio": [2.0, 1.1, 0.5], "ratio_ci_low": [1.2, 0.8, 0.3], "ratio_ci_high": [3.0, 1.4, 0.9],
+        "verdict": ["inconclusive", "inconclusive", "hurts"], "effect_d": [1.0, 0.1, -0.8]})
+    found = leads(table, tests=2)
+    assert list(found.cell) == ["a", "c"]
+    assert found["runs_for_80%_power"].tolist() == [runs_for(1.0, 0.025), runs_for(-0.8, 0.025)]
+    assert found.power_at_20.tolist() == pytest.approx([power(1.0, 20, 0.025), power(-0.8, 20, 0.025)])

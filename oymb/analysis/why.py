@@ -12,13 +12,20 @@ is Spearman's rank correlation (``scipy.stats.spearmanr``) over the cells that h
 
 from __future__ import annotations
 
+import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from scipy import stats
 
 from oymb.analysis.confirm_report import finals as run_finals
+from oymb.analysis.confirm_report import hypothesis_table
+from oymb.analysis.stats import ALPHA
+from oymb.envs.tasks import PAPER_TASKS
+from oymb.experiments.result_files import read_diagnostics, read_verified_csv
+from oymb.experiments.study import Cell, Hypothesis, cell_paths, load_study
 
 PREDICTORS = {
     "her_success_rate": "HER's real-goal successes per episode",
@@ -74,7 +81,8 @@ def gain_table(cells: dict[tuple[str, str], tuple[pd.DataFrame, pd.DataFrame | N
         if {variant, baseline} <= set(frame.variant.unique()):
             rows.append({"study": study, "cell": cell,
                          **cell_facts(frame, diagnostics, variant, baseline)})
-    return pd.DataFrame(rows)
+    columns = ["study", "cell", "runs", "her_final_mean", "oymb_final_mean", "gain", *PREDICTORS]
+    return pd.DataFrame(rows, columns=columns)
 
 
 def ordering(table: pd.DataFrame) -> pd.DataFrame:
@@ -115,3 +123,162 @@ def pilot_table(cells: dict[str, tuple[pd.DataFrame, pd.DataFrame | None]], jobs
                          "last_eval_success": last_eval,
                          "seconds_per_run": sum(times) / len(mine) if times else np.nan})
     return pd.DataFrame(rows)
+
+
+STUDIES = {
+    "confirm": ("studies/confirm.toml", "confirm"),
+    "fidelity": ("studies/fidelity.toml", "fidelity"),
+    "beyond": ("studies/beyond.toml", "study"),
+    "sb3": ("studies/sb3.toml", "study-sb3"),
+    "why": ("studies/why.toml", "why"),
+}
+"""Every study whose cells compare OYMB with HER by final successes: its file, and its folder under
+the data root (the paper-scale results are read from ``results/`` beside them). The zoo's cells
+are judged by steps to a success rate, not by successes, and are left out."""
+
+
+Cells = dict[str, tuple[pd.DataFrame, pd.DataFrame | None]]
+"""A study's cells by name: each one's rows and its diagnostics (None where it has none)."""
+
+
+def study_cells(study_file: Path | str, out: Path | str) -> Cells:
+    """The rows and diagnostics of every cell of ``study_file`` that ``out`` holds (a study's
+    notebook may train only some of them), each checked against its JSON."""
+    found = {}
+    for cell in load_study(study_file):
+        csv, meta = cell_paths(Path(out), cell)
+        if meta.exists():
+            found[cell.name] = (read_verified_csv(csv, meta), read_diagnostics(csv, meta))
+    return found
+
+
+def every_cell(root: Path | str, repository: Path | str = ".",
+               studies: dict[str, tuple[str, str]] = STUDIES) -> dict[tuple[str, str], tuple]:
+    """Every committed cell with OYMB and HER, keyed (study, cell): the paper-scale tasks
+    (``paper``) and the cells of ``studies`` (each a study file under ``repository`` and a folder
+    under ``root``)."""
+    root, repository = Path(root), Path(repository)
+    cells = {}
+    for task in PAPER_TASKS:
+        csv, meta = root / "results" / f"{task}.csv.gz", root / "results" / f"{task}.json"
+        if meta.exists():
+            cells[("paper", task)] = (read_verified_csv(csv, meta), read_diagnostics(csv, meta))
+    for study, (path, folder) in studies.items():
+        if (repository / path).exists() and (root / folder).exists():
+            for name, found in study_cells(repository / path, root / folder).items():
+                cells[(study, name)] = found
+    return cells
+
+
+def last_evaluation(diagnostics: pd.DataFrame | None, variant: str) -> float:
+    """The mean over runs of each run's last greedy evaluation success (NaN without evaluation)."""
+    if diagnostics is None or "eval_success" not in diagnostics.columns:
+        return np.nan
+    evaluated = diagnostics[(diagnostics.variant == variant) & diagnostics.eval_success.notna()]
+    return float(evaluated.groupby("run").eval_success.last().mean()) if len(evaluated) else np.nan
+
+
+def why_table(cells: Cells, hypotheses: list[Hypothesis]) -> pd.DataFrame:
+    """The study's comparisons judged by family (``confirm_report.hypothesis_table``, the one
+    decision rule), each beside what might explain it: both arms' last greedy evaluation success,
+    OYMB's extra batch share, its reuse and over-estimation (``cell_facts``), and the standardised
+    paired effect d (``oymb.analysis.power.effect``) a next study's run count is planned from."""
+    from oymb.analysis.power import effect
+
+    table = hypothesis_table({name: frame for name, (frame, _) in cells.items()}, hypotheses)
+    extra = []
+    for row in table.itertuples():
+        frame, diagnostics = cells[row.cell]
+        facts = cell_facts(frame, diagnostics, row.variant, row.baseline)
+        both = run_finals(frame)[[row.variant, row.baseline]].dropna()
+        spread = (both[row.variant] - both[row.baseline]).std(ddof=1)
+        extra.append({
+            "baseline_eval": last_evaluation(diagnostics, row.baseline),
+            "variant_eval": last_evaluation(diagnostics, row.variant),
+            **{k: facts[k] for k in ("extra_share", "reuse", "overestimation")},
+            "effect_d": effect(both[row.variant], both[row.baseline]) if spread > 0 else np.nan,
+        })
+    return pd.concat([table, pd.DataFrame(extra, index=table.index)], axis=1)
+
+
+def cost_table(study_file: Path | str, out: Path | str, hypotheses: list[Hypothesis]) -> pd.DataFrame:
+    """Job-hours per family of ``study_file`` from its cells' JSON (a job counted once, in the first
+    family naming a cell it trained for: HER's arm of a cell is shared by the cells whose HER
+    settings agree), with its cells, runs and jobs."""
+    cells = {cell.name: cell for cell in load_study(study_file)}
+    seen, rows = set(), []
+    for family in dict.fromkeys(h.family for h in hypotheses):
+        names = list(dict.fromkeys(n for h in hypotheses if h.family == family for n in h.cells))
+        seconds, jobs = 0.0, 0
+        for name in names:
+            for job in json.loads(cell_paths(Path(out), cells[name])[1].read_text())["jobs"]:
+                key = (job["arm"], job["job"])
+                if key not in seen:
+                    seen.add(key)
+                    seconds += job["wall_time_s"]
+                    jobs += 1
+        rows.append({"family": family, "cells": len(names),
+                     "paired_runs": sum(cells[n].config.runs for n in names), "jobs": jobs,
+                     "job_hours": seconds / 3600})
+    table = pd.DataFrame(rows)
+    total = {"family": "all", "cells": len(cells), "paired_runs": int(table.paired_runs.sum()),
+             "jobs": int(table.jobs.sum()), "job_hours": float(table.job_hours.sum())}
+    return pd.concat([table, pd.DataFrame([total])], ignore_index=True)
+
+
+def leads(table: pd.DataFrame, tests: int, target: float = 0.8,
+          runs: tuple[int, ...] = (12, 20, 30)) -> pd.DataFrame:
+    """Every comparison of ``table`` (``why_table``) that is not inconclusive or whose interval
+    excludes 1, as a hypothesis for a next confirmatory study: its ratio and effect d, the paired
+    runs for ``target`` power in a Holm family of ``tests`` (its first step, alpha 0.05 / tests;
+    ``oymb.analysis.power``), and the power at each of ``runs``."""
+    from oymb.analysis.power import power, runs_for
+
+    alpha = ALPHA / tests
+    found = table[(table.verdict != "inconclusive") | (table.ratio_ci_low > 1) | (table.ratio_ci_high < 1)]
+    rows = []
+    for row in found.itertuples():
+        d = row.effect_d
+        rows.append({"family": row.family, "cell": row.cell, "variant": row.variant,
+                     "baseline": row.baseline, "ratio": row.ratio, "ratio_ci_low": row.ratio_ci_low,
+                     "ratio_ci_high": row.ratio_ci_high, "verdict": row.verdict, "effect_d": d,
+                     f"runs_for_{target:.0%}_power": runs_for(d, alpha) if np.isfinite(d) and d else np.nan,
+                     **{f"power_at_{n}": power(d, n, alpha) if np.isfinite(d) else np.nan for n in runs}})
+    return pd.DataFrame(rows)
+
+
+def agent_and_task(cell: Cell) -> tuple[str, str]:
+    """Which agent a cell trains (``lockstep``: the paper's DQN; ``sb3``: Stable-Baselines3's) and
+    on what: the lockstep task, or the SB3 env with its ``n_bits`` where it has one."""
+    config = cell.config
+    if cell.runner == "lockstep":
+        return "lockstep", config.task
+    bits = dict(config.env_kwargs or {}).get("n_bits")
+    return cell.runner, f"{config.env}-{bits}" if bits else config.env
+
+
+def settings_moved(cell: Cell, base: Cell) -> str:
+    """The settings ``cell`` gives otherwise than ``base`` (neither its runs nor its seed), as
+    ``key=value`` joined by ``, ``; ``none`` when it has the same."""
+    mine, theirs = cell.config.read_settings(), base.config.read_settings()
+    moved = [f"{k}={_text(mine[k])}" for k in mine
+             if k not in ("runs", "seed", "first_run", "variants") and mine[k] != theirs.get(k)]
+    return ", ".join(moved) or "none"
+
+
+def _text(value) -> str:
+    return "x".join(map(str, value)) if isinstance(value, (list, tuple)) else str(value)
+
+
+def family_rows(table: pd.DataFrame, design: list[Cell], family: str,
+                base: str | None = None) -> pd.DataFrame:
+    """The rows of ``table`` (``why_table``) in ``family``, each with its cell's agent and task and,
+    given the name of a ``base`` cell, the settings its cell moves from that one."""
+    cells = {cell.name: cell for cell in design}
+    rows = table[table.family == family].copy()
+    described = [agent_and_task(cells[name]) for name in rows.cell]
+    rows.insert(1, "agent", [a for a, _ in described])
+    rows.insert(2, "task", [t for _, t in described])
+    if base is not None:
+        rows.insert(3, "moved", [settings_moved(cells[name], cells[base]) for name in rows.cell])
+    return rows.reset_index(drop=True)
