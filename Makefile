@@ -35,7 +35,7 @@ SB3_SOURCES := oymb/integrations/sb3.py oymb/integrations/sb3_pools.py oymb/core
 	oymb/core/checks.py oymb/core/box.py oymb/core/registry.py oymb/experiments/sb3_runner.py oymb/kernels.py \
 	oymb/envs/tasks.py oymb/envs/bitflip.py oymb/envs/goal_envs.py oymb/envs/robo.py
 
-.PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo why-pilot zoo-maze-pilot bench clean-smoke
+.PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo why-pilot why zoo-maze-pilot bench clean-smoke
 .DELETE_ON_ERROR:
 
 # torch through pip, which reads this machine's pip settings (here a CPU build on disk, where uv
@@ -208,6 +208,23 @@ $(eval $(call job,data,why_pilot,notebooks/why_pilot.ipynb,studies/why-pilot.tom
 	oymb/analysis/why.py oymb/analysis/confirm_report.py oymb/analysis/report.py oymb/experiments/result_files.py oymb/experiments/study.py \
 	$(sort $(wildcard data/why-pilot/*/*.csv.gz data/why-pilot/*/*.json)),tables/why_pilot.csv tables/why_pilot.md,\
 	-p root data -p study studies/why-pilot.toml -p out data/why-pilot))
+
+# exploratory: when and why OYMB helps (studies/why.toml; docs/design.md, "When and why OYMB helps"):
+# the crossing of agents and tasks, settings moved one at a time, MountainCar taken apart; its
+# notebook also orders the gains of every committed cell, so it reads the other studies' cells too
+why: | $(STAMP)
+	$(PY) -m oymb study studies/why.toml --out data/why $(STUDY_ARGS)
+	$(MAKE) data/notebooks/why.ipynb
+
+WHY_WRITES := figures/why_gain.png \
+	$(foreach t,verdicts crossing settings mountaincar gains ordering cost leads,tables/why_$(t).csv tables/why_$(t).md)
+WHY_READS := $(foreach s,confirm fidelity study study-sb3 why,$(sort $(wildcard data/$(s)/*/*.csv.gz data/$(s)/*/*.json))) \
+	$(foreach t,$(TASKS),data/results/$(t).csv.gz data/results/$(t).json data/results/$(t).diagnostics.csv.gz)
+$(eval $(call job,data,why,notebooks/why.ipynb,studies/why.toml studies/confirm.toml studies/fidelity.toml \
+	studies/beyond.toml studies/sb3.toml $(call code_file,why,--study studies/why.toml) \
+	oymb/analysis/why.py oymb/analysis/confirm_report.py oymb/analysis/power.py oymb/experiments/study.py \
+	$(ANALYSIS_SOURCES) $(WHY_READS),$(WHY_WRITES),\
+	-p root data -p study studies/why.toml -p out data/why))
 
 # exploratory: rl-baselines3-zoo reproduced before comparing (studies/zoo.toml; REPORT.md, "rl-baselines3-zoo")
 zoo: | $(STAMP)
