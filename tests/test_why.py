@@ -203,3 +203,20 @@ def test_leads_are_the_comparisons_with_a_verdict_or_an_interval_off_one_with_th
     assert list(found.cell) == ["a", "c"]
     assert found["runs_for_80%_power"].tolist() == [runs_for(1.0, 0.025), runs_for(-0.8, 0.025)]
     assert found.power_at_20.tolist() == pytest.approx([power(1.0, 20, 0.025), power(-0.8, 20, 0.025)])
+
+
+def test_the_committed_pilot_table_is_recomputed_from_its_cells_and_shown():
+    import json
+
+    from committed_helpers import DATA, ROOT, assert_report_shows, assert_same_table
+
+    from oymb.analysis.why import study_cells
+    from oymb.experiments.study import cell_paths, load_study
+
+    study = ROOT / "studies" / "why-pilot.toml"
+    cells = study_cells(study, DATA / "why-pilot")
+    assert list(cells) == [cell.name for cell in load_study(study)]  # every cell committed
+    jobs = {cell.name: json.loads(cell_paths(DATA / "why-pilot", cell)[1].read_text())["jobs"]
+            for cell in load_study(study)}
+    assert_same_table(pd.read_csv(DATA / "tables" / "why_pilot.csv"), pilot_table(cells, jobs), "why_pilot")
+    assert_report_shows(("why_pilot",))
