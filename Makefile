@@ -234,13 +234,22 @@ zoo: | $(STAMP)
 # exploratory: which maze is the zoo's second task (studies/zoo-maze-pilot.toml): cost and a floor
 zoo-maze-pilot: | $(STAMP)
 	$(PY) -m oymb study studies/zoo-maze-pilot.toml --out data/zoo-maze-pilot $(STUDY_ARGS)
+	$(MAKE) data/notebooks/zoo_maze_pilot.ipynb
 
-ZOO_WRITES := figures/zoo_evaluations.png $(foreach t,runs summary comparison,tables/zoo_$(t).csv tables/zoo_$(t).md)
+ZOO_WRITES := figures/zoo_evaluations.png $(foreach t,runs summary comparison time,tables/zoo_$(t).csv tables/zoo_$(t).md)
 $(eval $(call job,data,zoo,notebooks/zoo.ipynb,studies/zoo.toml $(call code_file,zoo,--study studies/zoo.toml) \
 	oymb/analysis/zoo_report.py \
 	oymb/analysis/study_report.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
 	$(sort $(wildcard data/zoo/*/*.csv.gz data/zoo/*/*.json)),$(ZOO_WRITES),\
 	-p root data -p study studies/zoo.toml -p out data/zoo))
+
+# the maze pilot's notebook: the zoo's, on HER alone (no comparison table)
+$(eval $(call job,data,zoo_maze_pilot,notebooks/zoo.ipynb,studies/zoo-maze-pilot.toml \
+	$(call code_file,zoo-maze-pilot,--study studies/zoo-maze-pilot.toml) oymb/analysis/zoo_report.py \
+	oymb/analysis/study_report.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
+	$(sort $(wildcard data/zoo-maze-pilot/*/*.csv.gz data/zoo-maze-pilot/*/*.json)),\
+	figures/zoo_maze_pilot_evaluations.png $(foreach t,runs summary time,tables/zoo_maze_pilot_$(t).csv tables/zoo_maze_pilot_$(t).md),\
+	-p root data -p study studies/zoo-maze-pilot.toml -p out data/zoo-maze-pilot -p prefix zoo_maze_pilot))
 
 # the study's notebook is a job like the others: it reruns only when a cell, the study file or
 # the analysis code changed (a fresh clone renders nothing)

@@ -8,7 +8,7 @@ import pandas as pd
 from committed_helpers import DATA, ROOT, assert_report_shows, assert_same_table
 
 from oymb.analysis import zoo_report
-from oymb.analysis.study_report import load_cells
+from oymb.analysis.study_report import load_cells, time_table
 from oymb.experiments.study import cell_paths, finished, load_study
 
 STUDY = ROOT / "studies" / "zoo.toml"
@@ -41,6 +41,8 @@ def test_the_zoo_tables_agree_with_the_cells_and_report_shows_them():
     assert_same_table(pd.read_csv(DATA / "tables" / "zoo_summary.csv"), summary, "zoo_summary")
     comparison = zoo_report.comparison_table(runs)
     assert_same_table(pd.read_csv(DATA / "tables" / "zoo_comparison.csv"), comparison, "zoo_comparison")
+    time = time_table(STUDY, DATA / "zoo")
+    assert_same_table(pd.read_csv(DATA / "tables" / "zoo_time.csv"), time, "zoo_time")
     assert list(comparison.cell) == ["X-fetchreach-tqc-oymb"] and comparison.runs.iloc[0] == 5
     for r in runs.itertuples():  # by hand: the first evaluation at 90% or more, the last one
         frame = cells[r.cell]
