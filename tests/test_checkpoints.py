@@ -272,3 +272,40 @@ def test_a_damaged_plain_csv_result_is_left_as_it_is(tmp_path, expected):
         train(CONFIG, tmp_path, progress=False)
     assert (tmp_path / "robo-easy.csv").read_bytes() == bytes(plain)
     assert (tmp_path / "robo-easy.json").read_bytes() == meta
+
+
+def test_a_failed_write_while_compressing_keeps_the_plain_result_and_never_retrains(tmp_path, expected,
+                                                                                    monkeypatch):
+    train(CONFIG, tmp_path, progress=False)
+    plain = plain_result(tmp_path, expected)
+    meta = (tmp_path / "robo-easy.json").read_bytes()
+    real = result_files.atomic_write_bytes
+
+    def failing(path, data):
+        if Path(path).name == "robo-easy.csv.gz":
+            raise ResultError(f"could not write {path}: No space left on device")
+        return real(path, data)
+
+    monkeypatch.setattr(result_files, "atomic_write_bytes", failing)
+    import oymb.training.trainer
+
+    monkeypatch.setattr(oymb.training.trainer.LockstepTrainer, "run", lambda *a: pytest.fail("retrained"))
+    kept = r"No space left on device; the plain results in .*robo-easy\.csv are kept"
+    with pytest.raises(JobError, match=kept):
+        train(CONFIG, tmp_path, progress=False, replace_stale=True)
+    assert (tmp_path / "robo-easy.csv").read_bytes() == plain
+    assert (tmp_path / "robo-easy.json").read_bytes() == meta and not (tmp_path / "robo-easy.csv.gz").exists()
+
+
+def test_a_plain_csv_left_beside_its_compressed_result_is_removed(tmp_path, expected):
+    train(CONFIG, tmp_path, progress=False)
+    plain = plain_result(tmp_path, expected)
+    train(CONFIG, tmp_path, progress=False)  # compresses it
+    (tmp_path / "robo-easy.csv").write_bytes(plain)  # as a stop before its removal leaves it
+    stranger = b"task,variant\n"
+    train(CONFIG, tmp_path, progress=False)
+    assert not (tmp_path / "robo-easy.csv").exists()
+    (tmp_path / "robo-easy.csv").write_bytes(stranger)  # not the compressed result's: left alone
+    train(CONFIG, tmp_path, progress=False)
+    assert (tmp_path / "robo-easy.csv").read_bytes() == stranger
+    assert (tmp_path / "robo-easy.csv.gz").read_bytes() == expected

@@ -165,8 +165,8 @@ def test_the_why_notebook_renders_every_table_from_the_cells(rendered):
                                      "mountaincar"]
     assert verdicts.variant_eval.notna().all() and verdicts.baseline_eval.notna().all()  # all evaluate
     crossing = pd.read_csv(tables / "why_crossing.csv")
-    assert list(zip(crossing.agent, crossing.task)) == [("lockstep", "bitflip-8"),
-                                                        ("sb3", "BitFlippingEnv-4")]
+    assert list(zip(crossing.agent, crossing.task, crossing.moved)) == [("lockstep", "bitflip-8", "none"),
+                                                                        ("sb3", "bitflip-4", "n/a")]
     settings = pd.read_csv(tables / "why_settings.csv")
     assert list(settings.moved) == ["target_update=50"]
     cost = pd.read_csv(tables / "why_cost.csv").set_index("family")
@@ -180,7 +180,7 @@ def test_the_why_notebook_renders_every_table_from_the_cells(rendered):
 
 
 def test_a_setting_moved_is_named_against_its_base_cell(tmp_path):
-    from oymb.analysis.why import agent_and_task, settings_moved
+    from oymb.analysis.why import agent_and_task, moved_from_defaults, settings_moved
     from oymb.experiments.study import load_study
 
     path = tmp_path / "s.toml"
@@ -189,6 +189,21 @@ def test_a_setting_moved_is_named_against_its_base_cell(tmp_path):
     a, b = load_study(path)
     assert settings_moved(b, a) == "hidden=64x64, loss=huber" and settings_moved(a, a) == "none"
     assert agent_and_task(a) == ("lockstep", "bitflip-8")
+    assert moved_from_defaults(b) == "hidden=64x64, loss=huber" and moved_from_defaults(a) == "none"
+
+
+def test_an_sb3_env_is_named_as_the_task_it_is_the_base_of(tmp_path):
+    from study_helpers import SB3_CELL
+
+    from oymb.analysis.why import agent_and_task, moved_from_defaults
+    from oymb.experiments.study import load_study
+
+    path = tmp_path / "s.toml"
+    path.write_text(SB3_CELL + 'timesteps = 100\n[cells.r]\nrunner = "sb3"\nalgo = "DQN"\n'
+                    'env = "oymb/RoboMedium-v0"\ntimesteps = 100\n')
+    bits, robo = load_study(path)
+    assert agent_and_task(bits) == ("sb3", "bitflip-4") and agent_and_task(robo) == ("sb3", "robo-medium")
+    assert moved_from_defaults(robo) == "n/a"
 
 
 def test_leads_are_the_comparisons_with_a_verdict_or_an_interval_off_one_with_their_power():
@@ -199,6 +214,8 @@ def test_leads_are_the_comparisons_with_a_verdict_or_an_interval_off_one_with_th
         "family": ["f", "f", "f"], "cell": ["a", "b", "c"], "variant": ["oymb"] * 3, "baseline": ["her"] * 3,
         "ratio": [2.0, 1.1, 0.5], "ratio_ci_low": [1.2, 0.8, 0.3], "ratio_ci_high": [3.0, 1.4, 0.9],
         "verdict": ["inconclusive", "inconclusive", "hurts"], "effect_d": [1.0, 0.1, -0.8]})
+    assert list(leads(table[table.cell == "b"], tests=1).columns)[:8] == ["family", "cell", "variant",
+        "baseline", "ratio", "ratio_ci_low", "ratio_ci_high", "verdict"]  # no lead: still a header
     found = leads(table, tests=2)
     assert list(found.cell) == ["a", "c"]
     assert found["runs_for_80%_power"].tolist() == [runs_for(1.0, 0.025), runs_for(-0.8, 0.025)]

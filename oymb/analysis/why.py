@@ -23,9 +23,10 @@ from scipy import stats
 from oymb.analysis.confirm_report import finals as run_finals
 from oymb.analysis.confirm_report import hypothesis_table
 from oymb.analysis.stats import ALPHA
-from oymb.envs.tasks import PAPER_TASKS
+from oymb.envs.tasks import PAPER_TASKS, TASKS
 from oymb.experiments.result_files import read_diagnostics, read_verified_csv
 from oymb.experiments.study import Cell, Hypothesis, cell_paths, load_study
+from oymb.training.config import TrainConfig
 
 PREDICTORS = {
     "her_success_rate": "HER's real-goal successes per episode",
@@ -244,26 +245,48 @@ def leads(table: pd.DataFrame, tests: int, target: float = 0.8,
                      "ratio_ci_high": row.ratio_ci_high, "verdict": row.verdict, "effect_d": d,
                      f"runs_for_{target:.0%}_power": runs_for(d, alpha) if np.isfinite(d) and d else np.nan,
                      **{f"power_at_{n}": power(d, n, alpha) if np.isfinite(d) else np.nan for n in runs}})
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=None if rows else LEAD_COLUMNS)
+
+
+LEAD_COLUMNS = ["family", "cell", "variant", "baseline", "ratio", "ratio_ci_low", "ratio_ci_high", "verdict",
+                "effect_d"]
+"""The leads table's columns when it has no row (a table read back must have a header)."""
 
 
 def agent_and_task(cell: Cell) -> tuple[str, str]:
-    """Which agent a cell trains (``lockstep``: the paper's DQN; ``sb3``: Stable-Baselines3's) and
-    on what: the lockstep task, or the SB3 env with its ``n_bits`` where it has one."""
+    """Which agent a cell trains (``lockstep``: the lockstep trainer, at the settings its ``moved``
+    column names; ``sb3``: Stable-Baselines3's DQN) and on which task, by the lockstep task's name
+    in both (an SB3 env that is a task's base is named as that task: ``bitflip-12``,
+    ``robo-medium``), so that one task reads the same under both agents."""
     config = cell.config
     if cell.runner == "lockstep":
         return "lockstep", config.task
     bits = dict(config.env_kwargs or {}).get("n_bits")
-    return cell.runner, f"{config.env}-{bits}" if bits else config.env
+    if config.env == "BitFlippingEnv" and bits:
+        return cell.runner, f"bitflip-{bits}"
+    named = [task.name for task in TASKS.values() if task.env_id == config.env]
+    return cell.runner, named[0] if named else config.env
+
+
+def moved_from_defaults(cell: Cell) -> str:
+    """A lockstep cell's settings that differ from its task's defaults (``settings_moved``
+    against the task at its defaults); ``n/a`` for a cell of another runner."""
+    if cell.runner != "lockstep":
+        return "n/a"
+    default = Cell(cell.name, TrainConfig(cell.config.task, variants=cell.config.variants).resolve())
+    return settings_moved(cell, default)
 
 
 def settings_moved(cell: Cell, base: Cell) -> str:
     """The settings ``cell`` gives otherwise than ``base`` (neither its runs nor its seed), as
     ``key=value`` joined by ``, ``; ``none`` when it has the same."""
     mine, theirs = cell.config.read_settings(), base.config.read_settings()
-    moved = [f"{k}={_text(mine[k])}" for k in mine
-             if k not in ("runs", "seed", "first_run", "variants") and mine[k] != theirs.get(k)]
+    moved = [f"{k}={_text(mine[k])}" for k in mine if k not in UNMOVED and mine[k] != theirs.get(k)]
     return ", ".join(moved) or "none"
+
+
+UNMOVED = ("runs", "seed", "first_run", "variants", "eval_every", "eval_episodes")
+"""Settings that decide no run's training (how many, from which seed, what is evaluated)."""
 
 
 def _text(value) -> str:
@@ -272,13 +295,15 @@ def _text(value) -> str:
 
 def family_rows(table: pd.DataFrame, design: list[Cell], family: str,
                 base: str | None = None) -> pd.DataFrame:
-    """The rows of ``table`` (``why_table``) in ``family``, each with its cell's agent and task and,
-    given the name of a ``base`` cell, the settings its cell moves from that one."""
+    """The rows of ``table`` (``why_table``) in ``family``, each with its cell's agent and task and
+    the settings its cell moves: from the ``base`` cell where one is named, else (lockstep cells)
+    from its task's defaults."""
     cells = {cell.name: cell for cell in design}
     rows = table[table.family == family].copy()
     described = [agent_and_task(cells[name]) for name in rows.cell]
     rows.insert(1, "agent", [a for a, _ in described])
     rows.insert(2, "task", [t for _, t in described])
-    if base is not None:
-        rows.insert(3, "moved", [settings_moved(cells[name], cells[base]) for name in rows.cell])
+    moved = [moved_from_defaults(cells[name]) if base is None else settings_moved(cells[name], cells[base])
+             for name in rows.cell]
+    rows.insert(3, "moved", moved)
     return rows.reset_index(drop=True)

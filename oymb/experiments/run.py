@@ -29,7 +29,13 @@ from oymb.experiments.checkpoint import CheckpointError, Checkpoints
 from oymb.experiments.jobs import identity, peak_memory_mib, same_job
 from oymb.experiments.lock import FolderLock, LockedError
 from oymb.experiments.provenance import git_commit, provenance
-from oymb.experiments.result_files import ResultError, read_verified_csv, verified_csv, write_result
+from oymb.experiments.result_files import (
+    ResultError,
+    read_verified_csv,
+    sha256_bytes,
+    verified_csv,
+    write_result,
+)
 from oymb.training.config import TrainConfig
 
 if TYPE_CHECKING:
@@ -60,10 +66,12 @@ def compress_plain_result(out: Path, task: str) -> bool:
     """Rewrite results saved as a plain ``<task>.csv`` (as this trainer once wrote them) as
     ``<task>.csv.gz``: the same rows, byte for byte once decompressed, and the same JSON but for the
     SHA-256 it records, with ``compressed`` saying from what and by which commit (the plain file's
-    SHA-256, and ``git_commit``). Only a CSV that matches
-    its JSON is rewritten (``ResultError`` for one that does not, with no compressed file beside
-    it); the plain file goes last, so a write cut short is redone next time. Returns whether it
-    rewrote one."""
+    SHA-256, and ``git_commit``). Returns whether it rewrote one.
+
+    Only a CSV that matches its JSON is rewritten: one that does not, with no compressed file
+    beside it, is a ``ResultError`` (damaged: ``--replace-stale`` retrains it). A failed write is a
+    ``JobError`` (it is not the results' fault, so nothing retrains). The plain file goes last, and
+    a plain file left beside the compressed result it became is removed the next time."""
     plain, meta = out / f"{task}.csv", out / f"{task}.json"
     csv = result_paths(out, task)[0]
     if not plain.exists():
@@ -71,13 +79,19 @@ def compress_plain_result(out: Path, task: str) -> bool:
     try:
         verified_csv(plain, meta)
     except ResultError:
-        if csv.exists():
-            return False  # a plain file left beside its compressed result: the JSON is the latter's
-        raise
+        if not csv.exists():
+            raise
+        saved = json.loads(meta.read_text())
+        if saved.get("compressed", {}).get("csv_sha256_plain") == sha256_bytes(plain.read_bytes()):
+            plain.unlink()  # the compressed result's own plain file, left by a stop before its removal
+        return False
     saved = json.loads(meta.read_text())
     payload = {k: v for k, v in saved.items() if k != "csv_sha256"}
     compressed = {"csv_sha256_plain": saved["csv_sha256"], "git_commit": git_commit()}
-    write_result(csv, meta, plain.read_bytes(), {**payload, "compressed": compressed})
+    try:
+        write_result(csv, meta, plain.read_bytes(), {**payload, "compressed": compressed})
+    except ResultError as e:
+        raise JobError(f"{e}; the plain results in {plain} are kept") from None
     plain.unlink()
     return True
 
