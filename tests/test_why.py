@@ -165,8 +165,9 @@ def test_the_why_notebook_renders_every_table_from_the_cells(rendered):
                                      "mountaincar"]
     assert verdicts.variant_eval.notna().all() and verdicts.baseline_eval.notna().all()  # all evaluate
     crossing = pd.read_csv(tables / "why_crossing.csv")
-    assert list(zip(crossing.agent, crossing.task, crossing.moved)) == [("lockstep", "bitflip-8", "none"),
-                                                                        ("sb3", "bitflip-4", "n/a")]
+    assert list(zip(crossing.agent, crossing.task, crossing.moved)) == [
+        ("lockstep", "bitflip-8", "episodes=40, capacity=640"),  # its budget, and the memory that follows it
+        ("sb3", "bitflip-4", "(SB3 runner)")]
     settings = pd.read_csv(tables / "why_settings.csv")
     assert list(settings.moved) == ["target_update=50"]
     cost = pd.read_csv(tables / "why_cost.csv").set_index("family")
@@ -203,7 +204,7 @@ def test_an_sb3_env_is_named_as_the_task_it_is_the_base_of(tmp_path):
                     'env = "oymb/RoboMedium-v0"\ntimesteps = 100\n')
     bits, robo = load_study(path)
     assert agent_and_task(bits) == ("sb3", "bitflip-4") and agent_and_task(robo) == ("sb3", "robo-medium")
-    assert moved_from_defaults(robo) == "n/a"
+    assert moved_from_defaults(robo) == "(SB3 runner)"
 
 
 def test_leads_are_the_comparisons_with_a_verdict_or_an_interval_off_one_with_their_power():

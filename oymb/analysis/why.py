@@ -270,9 +270,10 @@ def agent_and_task(cell: Cell) -> tuple[str, str]:
 
 def moved_from_defaults(cell: Cell) -> str:
     """A lockstep cell's settings that differ from its task's defaults (``settings_moved``
-    against the task at its defaults); ``n/a`` for a cell of another runner."""
+    against the task at its defaults); ``(SB3 runner)`` for a cell of another runner, whose settings
+    are its own (``algo_kwargs``)."""
     if cell.runner != "lockstep":
-        return "n/a"
+        return "(SB3 runner)"
     default = Cell(cell.name, TrainConfig(cell.config.task, variants=cell.config.variants).resolve())
     return settings_moved(cell, default)
 
