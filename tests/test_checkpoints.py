@@ -164,6 +164,25 @@ def failing_fsync(monkeypatch, allowed: int):
     monkeypatch.setattr(result_files.os, "fsync", fsync)
 
 
+def failing_write(monkeypatch, name: str) -> None:
+    """Every atomic write of a file called ``name`` fails as a full disk does."""
+    real = result_files.atomic_write_bytes
+
+    def failing(path, data):
+        if Path(path).name == name:
+            raise ResultError(f"could not write {path}: No space left on device")
+        return real(path, data)
+
+    monkeypatch.setattr(result_files, "atomic_write_bytes", failing)
+
+
+def never_retrains(monkeypatch) -> None:
+    """A test fails if the trainer runs."""
+    import oymb.training.trainer
+
+    monkeypatch.setattr(oymb.training.trainer.LockstepTrainer, "run", lambda *a: pytest.fail("retrained"))
+
+
 CONFIG = TrainConfig("robo-easy", runs=1, episodes=6)
 
 
@@ -201,14 +220,7 @@ def manifest_of(out: Path) -> dict:
 
 def test_a_failed_result_write_loses_nothing_and_names_the_path(tmp_path, monkeypatch, expected):
     neighbour = finished_neighbour(tmp_path)
-    real = result_files.atomic_write_bytes
-
-    def failing_json(path, data):
-        if Path(path).name == "robo-easy.json":
-            raise ResultError(f"could not write {path}: No space left on device")
-        return real(path, data)
-
-    monkeypatch.setattr(result_files, "atomic_write_bytes", failing_json)
+    failing_write(monkeypatch, "robo-easy.json")
     with pytest.raises(JobError, match=r"could not write .*robo-easy\.json: No space left on device"):
         train(CONFIG, tmp_path, progress=False, checkpoint_every=0)
     monkeypatch.undo()
@@ -248,9 +260,7 @@ def test_a_plain_csv_result_is_compressed_not_retrained(tmp_path, expected, capf
     train(CONFIG, tmp_path, progress=False)
     before = json.loads((tmp_path / "robo-easy.json").read_text())
     plain = plain_result(tmp_path, expected)
-    import oymb.training.trainer
-
-    monkeypatch.setattr(oymb.training.trainer.LockstepTrainer, "run", lambda *a: pytest.fail("retrained"))
+    never_retrains(monkeypatch)
     frame = train(CONFIG, tmp_path, progress=False)
     assert "compressed its plain results" in capfd.readouterr().err
     assert not (tmp_path / "robo-easy.csv").exists()
@@ -279,17 +289,8 @@ def test_a_failed_write_while_compressing_keeps_the_plain_result_and_never_retra
     train(CONFIG, tmp_path, progress=False)
     plain = plain_result(tmp_path, expected)
     meta = (tmp_path / "robo-easy.json").read_bytes()
-    real = result_files.atomic_write_bytes
-
-    def failing(path, data):
-        if Path(path).name == "robo-easy.csv.gz":
-            raise ResultError(f"could not write {path}: No space left on device")
-        return real(path, data)
-
-    monkeypatch.setattr(result_files, "atomic_write_bytes", failing)
-    import oymb.training.trainer
-
-    monkeypatch.setattr(oymb.training.trainer.LockstepTrainer, "run", lambda *a: pytest.fail("retrained"))
+    failing_write(monkeypatch, "robo-easy.csv.gz")
+    never_retrains(monkeypatch)
     kept = r"No space left on device; the plain results in .*robo-easy\.csv are kept"
     with pytest.raises(JobError, match=kept):
         train(CONFIG, tmp_path, progress=False, replace_stale=True)
