@@ -112,16 +112,11 @@ def pilot_table(cells: dict[str, tuple[pd.DataFrame, pd.DataFrame | None]], jobs
         finals = run_finals(frame)
         for variant in frame.variant.unique():
             mine = finals[variant].dropna()
-            last_eval = np.nan
-            if diagnostics is not None and "eval_success" in diagnostics.columns:
-                evaluated = diagnostics[(diagnostics.variant == variant) & diagnostics.eval_success.notna()]
-                if len(evaluated):
-                    last_eval = float(evaluated.groupby("run").eval_success.last().mean())
             arm = re.compile(rf"-{re.escape(variant)}-[0-9a-f]+$")  # an arm's folder: ...-<variant>-<hash>
             times = [j["wall_time_s"] for j in jobs.get(name, []) if arm.search(j["arm"])]
             rows.append({"cell": name, "variant": variant, "runs": len(mine),
                          "final_mean": float(mine.mean()), "runs_learning": int((mine > rate).sum()),
-                         "last_eval_success": last_eval,
+                         "last_eval_success": last_evaluation(diagnostics, variant),
                          "seconds_per_run": sum(times) / len(mine) if times else np.nan})
     return pd.DataFrame(rows)
 
