@@ -27,16 +27,21 @@ def test_a_cells_gain_is_the_ratio_of_mean_finals_and_its_shares_are_read_per_ar
     assert facts["her_success_rate"] == pytest.approx(4 / 8)
     assert facts["her_batch_share"] == pytest.approx(0.1) and facts["extra_share"] == pytest.approx(0.2)
     assert np.isnan(facts["reuse"]) and np.isnan(facts["overestimation"])  # no diagnostics
+    assert np.isnan(facts["reuse_per_update"])
 
 
 def test_diagnostics_give_reuse_and_overestimation_against_hers():
     diagnostics = pd.DataFrame({
         "variant": ["her", "her", "oymb", "oymb"], "real_reuse_mean": [np.nan, np.nan, 10.0, 30.0],
         "relabelled_reuse_mean": [np.nan, np.nan, 20.0, 5.0], "q_start": [1.0, 1.0, 3.0, 5.0],
-        "discounted_return": [0.5, 0.5, 0.0, 0.0]})
+        "discounted_return": [0.5, 0.5, 0.0, 0.0], "updates": [10, 10, 10, 60]})
     facts = cell_facts(cell([1, 3], [2, 4]), diagnostics)
     assert facts["reuse"] == pytest.approx((20 + 30) / 2)  # the larger pool's, per period
+    assert facts["reuse_per_update"] == pytest.approx((20 / 10 + 30 / 60) / 2)  # comparable across runners
     assert facts["overestimation"] == pytest.approx(4.0 - 0.5)
+    sb3 = diagnostics.rename(columns={"updates": "samples"}).drop(columns=["q_start"])
+    facts = cell_facts(cell([1, 3], [2, 4]), sb3)  # Stable-Baselines3 counts its period's samples
+    assert facts["reuse_per_update"] == pytest.approx(1.25) and np.isnan(facts["overestimation"])
 
 
 def test_a_candidate_that_orders_every_gain_comes_first_with_rho_one():
@@ -75,7 +80,7 @@ WHY_STUDY = '''
 [defaults]
 seed = 50000
 variants = ["her", "oymb"]
-runs = 3
+runs = 2
 eval_episodes = 1
 
 [cells.X-lockstep-bitflip]
@@ -172,8 +177,8 @@ def test_the_why_notebook_renders_every_table_from_the_cells(rendered):
     assert list(settings.moved) == ["target_update=50"]
     cost = pd.read_csv(tables / "why_cost.csv").set_index("family")
     assert list(cost.index) == ["crossing", "one setting", "mountaincar", "all"]
-    assert cost.paired_runs.to_dict() == {"crossing": 6, "one setting": 3, "mountaincar": 3, "all": 12}
-    assert cost.jobs["crossing"] == 2 + 2 * 3  # a lockstep job per arm, an SB3 job per run
+    assert cost.paired_runs.to_dict() == {"crossing": 4, "one setting": 2, "mountaincar": 2, "all": 8}
+    assert cost.jobs["crossing"] == 2 + 2 * 2  # a lockstep job per arm, an SB3 job per run
     assert cost.job_hours["all"] == pytest.approx(cost.job_hours.drop("all").sum())
     gains = pd.read_csv(tables / "why_gains.csv")
     assert set(gains.study) == {"why"} and len(gains) == 4  # only this root's cells

@@ -6,7 +6,8 @@ tables judge). The candidates are read from HER's arm, which a user can measure 
 OYMB (its real-goal success rate, its minibatches' success share), and from OYMB's arm (the
 extra success share it gives) and diagnostics where the cell has them (its reuse of pooled tuples,
 per episode in lockstep and per ``diagnostics_every`` steps in Stable-Baselines3, so not comparable
-across runners; its over-estimation against HER's, lockstep only). How well each orders the gains
+across runners, and the same per update, which is; its over-estimation against HER's, lockstep
+only). How well each orders the gains
 is Spearman's rank correlation (``scipy.stats.spearmanr``) over the cells that have it.
 """
 
@@ -33,12 +34,18 @@ PREDICTORS = {
     "her_batch_share": "HER's share of successful tuples in a minibatch",
     "extra_share": "OYMB's share of successful tuples in a minibatch minus HER's",
     "reuse": "OYMB's draws per pooled tuple per diagnostics period (the larger pool's mean)",
+    "reuse_per_update": "OYMB's draws per pooled tuple per update (the larger pool's mean)",
     "overestimation": "OYMB's mean Q(s0) - discounted return, minus HER's",
 }
 """Every quantity ``cell_facts`` reads, in the words of the figure's axes."""
 
 BATCH_SHARE = ("nonzero_fraction", "batch_success")
 """The successful share of a minibatch: the lockstep runner's column, then Stable-Baselines3's."""
+
+
+UPDATES = ("updates", "samples")
+"""The updates of a diagnostics period: the lockstep runner's column (an episode's), then
+Stable-Baselines3's (``diagnostics_every`` steps')."""
 
 
 def _share(frame: pd.DataFrame) -> float:
@@ -62,12 +69,17 @@ def cell_facts(frame: pd.DataFrame, diagnostics: pd.DataFrame | None = None,
         "her_batch_share": _share(her),
         "extra_share": _share(oymb) - _share(her),
         "reuse": np.nan,
+        "reuse_per_update": np.nan,
         "overestimation": np.nan,
     }
     if diagnostics is not None and len(diagnostics):
         mine = diagnostics[diagnostics.variant == variant]
         reuse = mine[["real_reuse_mean", "relabelled_reuse_mean"]].max(axis=1)
         facts["reuse"] = float(reuse.mean()) if reuse.notna().any() else np.nan
+        updates = next((mine[c] for c in UPDATES if c in mine.columns), None)
+        if updates is not None:
+            per_update = reuse / updates.where(updates > 0)
+            facts["reuse_per_update"] = float(per_update.mean()) if per_update.notna().any() else np.nan
         if "q_start" in diagnostics.columns:
             gap = (diagnostics.q_start - diagnostics.discounted_return).groupby(diagnostics.variant).mean()
             facts["overestimation"] = float(gap.get(variant, np.nan) - gap.get(baseline, np.nan))
