@@ -76,3 +76,9 @@ def test_power_and_runs_agree_and_fix_the_replications_counts():
     assert runs_for(0.49, 0.05 / 3) == 44 and power(0.49, 44, 0.05 / 3) >= 0.8 > power(0.49, 43, 0.05 / 3)
     assert power(0.49, 20, 0.05 / 3) == pytest.approx(0.42, abs=0.01)  # why Robo hard got 44 runs
     assert power(0.0, 1000, 0.05) == pytest.approx(0.025)  # no effect: one tail's alpha
+    # the paired t-test's own power (the noncentral t), below the approximation's at few runs
+    assert power(0.0, 12, 0.05, exact=True) == pytest.approx(0.05)  # no effect: both tails' alpha
+    t_power = power(1.0, 12, 0.05 / 3, exact=True)
+    assert t_power == pytest.approx(0.73, abs=0.01) and t_power < power(1.0, 12, 0.05 / 3)
+    n = runs_for(1.0, 0.05 / 3, exact=True)
+    assert n == 14 and power(1.0, n, 0.05 / 3, exact=True) >= 0.8 > power(1.0, n - 1, 0.05 / 3, exact=True)

@@ -52,8 +52,17 @@ def test_a_candidate_that_orders_every_gain_comes_first_with_rho_one():
     ranked = ordering(table)
     assert set(ranked.predictor) == set(PREDICTORS)
     assert ranked.predictor[0] == "extra_share" and ranked.spearman_rho[0] == pytest.approx(1.0)
-    assert ranked.set_index("predictor").cells["reuse"] == 0  # never measured: no rho
-    assert np.isnan(ranked.set_index("predictor").spearman_rho["reuse"])
+    assert ranked.set_index("predictor").cells["reuse_per_update"] == 0  # never measured: no rho
+    assert np.isnan(ranked.set_index("predictor").spearman_rho["reuse_per_update"])
+
+
+def test_the_ordering_ranks_a_gain_of_zero_and_leaves_out_a_cell_without_one():
+    shares = {"c0": (0, 0.1), "c1": (1, 0.2), "c2": (2, 0.3), "c3": (3, 0.4)}  # OYMB's finals, its share
+    cells = {("s", name): (cell([2, 2], [k, k], oymb_share=share), None)
+             for name, (k, share) in shares.items()}
+    cells[("s", "floor")] = (cell([0, 0], [1, 2], oymb_share=0.9), None)  # HER never succeeded: no gain
+    ranked = ordering(gain_table(cells)).set_index("predictor")
+    assert ranked.cells["extra_share"] == 4 and ranked.spearman_rho["extra_share"] == pytest.approx(1.0)
 
 
 def test_a_cell_without_both_arms_or_whose_her_never_succeeds_has_no_gain():
@@ -68,7 +77,8 @@ def test_the_pilot_table_says_who_learned_and_what_a_run_cost():
                                 "eval_success": [0.0, 0.5, np.nan, 1.0]})
     jobs = {"c": [{"arm": "robo-hard-her-0a1b2c3d4e", "wall_time_s": 10.0},
                   {"arm": "robo-hard-oymb-0a1b2c3d4e", "wall_time_s": 30.0},
-                  {"arm": "robo-hard-oymb-real-0a1b2c3d4e", "wall_time_s": 99.0}]}  # another variant's
+                  {"arm": "robo-hard-oymb-real-0a1b2c3d4e", "wall_time_s": 99.0},  # other variants'
+                  {"arm": "robo-hard-oymb-her-0a1b2c3d4e", "wall_time_s": 99.0}]}  # (not HER's)
     table = pilot_table({"c": (frame, diagnostics)}, jobs).set_index("variant")
     assert table.runs_learning.to_dict() == {"her": 0, "oymb": 2}
     assert table.final_mean["oymb"] == 2 and table.last_eval_success["oymb"] == pytest.approx(0.75)
@@ -173,6 +183,7 @@ def test_the_why_notebook_renders_every_table_from_the_cells(rendered):
     assert list(zip(crossing.agent, crossing.task, crossing.moved)) == [
         ("lockstep", "bitflip-8", "episodes=40, capacity=640"),  # its budget, and the memory that follows it
         ("sb3", "bitflip-4", "(SB3 runner)")]
+    assert list(crossing.against) == ["X-sb3-bitflip"] * 2 and np.isnan(crossing.ratio_over_it[1])  # its own
     settings = pd.read_csv(tables / "why_settings.csv")
     assert list(settings.moved) == ["target_update=50"]
     cost = pd.read_csv(tables / "why_cost.csv").set_index("family")
@@ -224,8 +235,37 @@ def test_leads_are_the_comparisons_with_a_verdict_or_an_interval_off_one_with_th
         "baseline", "ratio", "ratio_ci_low", "ratio_ci_high", "verdict"]  # no lead: still a header
     found = leads(table, tests=2)
     assert list(found.cell) == ["a", "c"]
-    assert found["runs_for_80%_power"].tolist() == [runs_for(1.0, 0.025), runs_for(-0.8, 0.025)]
-    assert found.power_at_20.tolist() == pytest.approx([power(1.0, 20, 0.025), power(-0.8, 20, 0.025)])
+    exact = {"exact": True}  # a paired t-test's power, not the normal approximation's
+    assert found["runs_for_80%_power"].tolist() == [runs_for(1.0, 0.025, **exact),
+                                                    runs_for(-0.8, 0.025, **exact)]
+    assert found.power_at_20.tolist() == pytest.approx([power(1.0, 20, 0.025, **exact),
+                                                        power(-0.8, 20, 0.025, **exact)])
+    assert leads(table, tests=2, target=0.9)["runs_for_90%_power"].tolist() == [
+        runs_for(1.0, 0.025, 0.9, **exact), runs_for(-0.8, 0.025, 0.9, **exact)]
+
+
+def test_a_ratio_over_anothers_resamples_each_cells_pairs_and_names_its_reference():
+    from oymb.analysis.why import against, ratio_of_ratios
+
+    rng = np.random.default_rng(0)
+    doubled = pd.DataFrame({"oymb": rng.poisson(20, 12), "her": rng.poisson(10, 12)})
+    even = pd.DataFrame({"oymb": rng.poisson(10, 12), "her": rng.poisson(10, 12)})
+    value, low, high = ratio_of_ratios(doubled, even)
+    expected = (doubled.oymb.mean() / doubled.her.mean()) / (even.oymb.mean() / even.her.mean())
+    assert value == pytest.approx(expected) and low < value < high and low > 1
+    value, low, high = ratio_of_ratios(doubled, doubled)
+    assert value == 1 and low < 1 < high
+    assert np.isnan(ratio_of_ratios(doubled, even.assign(her=0))).all()  # no ratio to divide by
+
+    def rows_of(frame):
+        return pd.DataFrame([{"variant": v, "run": r, "episode": 0, "cumulative_successes": int(x)}
+                             for v in ("her", "oymb") for r, x in enumerate(frame[v])])
+
+    cells = {"a": (rows_of(doubled), None), "b": (rows_of(even), None)}
+    rows = pd.DataFrame({"cell": ["a", "b"], "variant": ["oymb", "oymb"], "baseline": ["her", "her"]})
+    found = against(rows, cells, "b")
+    assert list(found.against) == ["b", "b"] and np.isnan(found.ratio_over_it[1])  # the reference's own
+    assert found.ratio_over_it[0] == pytest.approx(expected)
 
 
 def test_the_committed_pilot_table_is_recomputed_from_its_cells_and_shown():

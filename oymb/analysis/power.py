@@ -5,7 +5,9 @@ estimates from the exploratory study's cells in ``data/study``.
 A normal approximation on the paired differences of final successes: with standardised effect
 d (their mean over their standard deviation, from earlier runs), n paired runs and a two-sided
 test at level alpha, power = Phi(|d| sqrt(n) - z_(1 - alpha / 2)). Holm's first step tests at
-alpha / m, so that level is the one a family of m tests must clear.
+alpha / m, so that level is the one a family of m tests must clear. The confirmatory study's run
+counts were fixed by it; at a dozen runs it overstates the power of the paired t-test (``exact``:
+the noncentral t, which the why-study's leads use) by about a tenth.
 """
 
 from __future__ import annotations
@@ -28,14 +30,26 @@ def effect(variant: np.ndarray, baseline: np.ndarray) -> float:
     return float(d.mean() / d.std(ddof=1))
 
 
-def power(d: float, runs: int, alpha: float) -> float:
-    """The chance a two-sided test at ``alpha`` finds an effect ``d`` with ``runs`` paired runs."""
-    return float(stats.norm.cdf(abs(d) * math.sqrt(runs) - stats.norm.ppf(1 - alpha / 2)))
+def power(d: float, runs: int, alpha: float, exact: bool = False) -> float:
+    """The chance a two-sided test at ``alpha`` finds an effect ``d`` with ``runs`` paired runs
+    (``exact``: the paired t-test's, by the noncentral t; else the normal approximation)."""
+    if not exact:
+        return float(stats.norm.cdf(abs(d) * math.sqrt(runs) - stats.norm.ppf(1 - alpha / 2)))
+    df, shift = runs - 1, abs(d) * math.sqrt(runs)
+    critical = stats.t.ppf(1 - alpha / 2, df)
+    return float(stats.nct.sf(critical, df, shift) + stats.nct.cdf(-critical, df, shift))
 
 
-def runs_for(d: float, alpha: float, target: float = 0.8) -> int:
-    """The paired runs that give ``target`` power against effect ``d`` at ``alpha``."""
-    return math.ceil(((stats.norm.ppf(1 - alpha / 2) + stats.norm.ppf(target)) / abs(d)) ** 2)
+def runs_for(d: float, alpha: float, target: float = 0.8, exact: bool = False) -> int:
+    """The paired runs that give ``target`` power against effect ``d`` at ``alpha`` (``exact`` as
+    for ``power``: the fewest, from 2, whose t-test power reaches ``target``)."""
+    approximate = math.ceil(((stats.norm.ppf(1 - alpha / 2) + stats.norm.ppf(target)) / abs(d)) ** 2)
+    if not exact:
+        return approximate
+    runs = max(2, approximate)  # the t-test's power is below the normal one's: never fewer runs
+    while power(d, runs, alpha, exact=True) < target:
+        runs += 1
+    return runs
 
 
 REPLICATION = {"A-lunarlander-gentle": 30, "C-robo-medium-lam-0.75": 20, "C-robo-hard-lam-0.05": 44}

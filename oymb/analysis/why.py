@@ -23,7 +23,8 @@ from scipy import stats
 
 from oymb.analysis.confirm_report import finals as run_finals
 from oymb.analysis.confirm_report import hypothesis_table
-from oymb.analysis.stats import ALPHA
+from oymb.analysis.stats import ALPHA, CONFIDENCE, RESAMPLES
+from oymb.core.variants import VARIANTS
 from oymb.envs.tasks import PAPER_TASKS, TASKS
 from oymb.experiments.result_files import read_diagnostics, read_verified_csv
 from oymb.experiments.study import Cell, Hypothesis, cell_paths, load_study
@@ -33,11 +34,13 @@ PREDICTORS = {
     "her_success_rate": "HER's real-goal successes per episode",
     "her_batch_share": "HER's share of successful tuples in a minibatch",
     "extra_share": "OYMB's share of successful tuples in a minibatch minus HER's",
-    "reuse": "OYMB's draws per pooled tuple per diagnostics period (the larger pool's mean)",
-    "reuse_per_update": "OYMB's draws per pooled tuple per update (the larger pool's mean)",
+    "reuse_per_update": "OYMB's draws per pooled tuple per update (the larger of its pools' means)",
     "overestimation": "OYMB's mean Q(s0) - discounted return, minus HER's",
 }
-"""Every quantity ``cell_facts`` reads, in the words of the figure's axes."""
+"""The quantities that might order a cell's gain (``cell_facts`` reads each), in the words of the
+figure's axes. ``cell_facts`` also gives the reuse per diagnostics period, which is not among them:
+its period is an episode in lockstep and ``diagnostics_every`` steps in Stable-Baselines3, so it
+ranks cells by runner."""
 
 BATCH_SHARE = ("nonzero_fraction", "batch_success")
 """The successful share of a minibatch: the lockstep runner's column, then Stable-Baselines3's."""
@@ -94,18 +97,19 @@ def gain_table(cells: dict[tuple[str, str], tuple[pd.DataFrame, pd.DataFrame | N
         if {variant, baseline} <= set(frame.variant.unique()):
             rows.append({"study": study, "cell": cell,
                          **cell_facts(frame, diagnostics, variant, baseline)})
-    columns = ["study", "cell", "runs", "her_final_mean", "oymb_final_mean", "gain", *PREDICTORS]
+    columns = ["study", "cell", "runs", "her_final_mean", "oymb_final_mean", "gain", *PREDICTORS, "reuse"]
     return pd.DataFrame(rows, columns=columns)
 
 
 def ordering(table: pd.DataFrame) -> pd.DataFrame:
-    """For each candidate: over the cells with a gain and a value, Spearman's rho between the
-    candidate and the log gain, its p-value and the number of cells; best first."""
+    """For each candidate: over the cells with a gain (0 included: OYMB never succeeded where HER
+    did) and a value, Spearman's rho between the candidate and the gain, its p-value and the
+    number of cells; best first. Cells where HER never succeeded have no gain and are left out."""
     rows = []
     for name, meaning in PREDICTORS.items():
-        known = table[np.isfinite(table.gain) & (table.gain > 0) & np.isfinite(table[name])]
+        known = table[np.isfinite(table.gain) & np.isfinite(table[name])]
         ranked = len(known) >= 3 and known[name].nunique() > 1 and known.gain.nunique() > 1
-        rho, p = stats.spearmanr(known[name], np.log(known.gain)) if ranked else (np.nan, np.nan)
+        rho, p = stats.spearmanr(known[name], known.gain) if ranked else (np.nan, np.nan)
         rows.append({"predictor": name, "meaning": meaning, "cells": len(known),
                      "spearman_rho": float(rho), "p_value": float(p)})
     found = pd.DataFrame(rows)
@@ -122,15 +126,23 @@ def pilot_table(cells: dict[str, tuple[pd.DataFrame, pd.DataFrame | None]], jobs
     rows = []
     for name, (frame, diagnostics) in cells.items():
         finals = run_finals(frame)
+        known = {*VARIANTS, *frame.variant.unique()}
         for variant in frame.variant.unique():
             mine = finals[variant].dropna()
-            arm = re.compile(rf"-{re.escape(variant)}-[0-9a-f]+$")  # an arm's folder: ...-<variant>-<hash>
-            times = [j["wall_time_s"] for j in jobs.get(name, []) if arm.search(j["arm"])]
+            times = [j["wall_time_s"] for j in jobs.get(name, []) if _arm_variant(j["arm"], known) == variant]
             rows.append({"cell": name, "variant": variant, "runs": len(mine),
                          "final_mean": float(mine.mean()), "runs_learning": int((mine > rate).sum()),
                          "last_eval_success": last_evaluation(diagnostics, variant),
                          "seconds_per_run": sum(times) / len(mine) if times else np.nan})
     return pd.DataFrame(rows)
+
+
+def _arm_variant(arm: str, variants) -> str | None:
+    """Which of ``variants`` an arm's folder (``<label>-<variant>-<hash>``) trains: the longest
+    that ends its name, so that ``oymb-her``'s arm is not HER's."""
+    label = re.sub(r"-[0-9a-f]+$", "", arm)
+    found = [v for v in variants if label.endswith(f"-{v}")]
+    return max(found, key=len) if found else None
 
 
 STUDIES = {
@@ -162,7 +174,7 @@ def study_cells(study_file: Path | str, out: Path | str) -> Cells:
 
 def every_cell(root: Path | str, repository: Path | str = ".",
                studies: dict[str, tuple[str, str]] = STUDIES) -> dict[tuple[str, str], tuple]:
-    """Every committed cell with OYMB and HER, keyed (study, cell): the paper-scale tasks
+    """Every committed cell, keyed (study, cell): the paper-scale tasks
     (``paper``) and the cells of ``studies`` (each a study file under ``repository`` and a folder
     under ``root``)."""
     root, repository = Path(root), Path(repository)
@@ -203,7 +215,7 @@ def why_table(cells: Cells, hypotheses: list[Hypothesis]) -> pd.DataFrame:
         extra.append({
             "baseline_eval": last_evaluation(diagnostics, row.baseline),
             "variant_eval": last_evaluation(diagnostics, row.variant),
-            **{k: facts[k] for k in ("extra_share", "reuse", "overestimation")},
+            **{k: facts[k] for k in ("extra_share", "reuse_per_update", "overestimation")},
             "effect_d": effect(both[row.variant], both[row.baseline]) if spread > 0 else np.nan,
         })
     return pd.concat([table, pd.DataFrame(extra, index=table.index)], axis=1)
@@ -238,8 +250,10 @@ def leads(table: pd.DataFrame, tests: int, target: float = 0.8,
           runs: tuple[int, ...] = (12, 20, 30)) -> pd.DataFrame:
     """Every comparison of ``table`` (``why_table``) that is not inconclusive or whose interval
     excludes 1, as a hypothesis for a next confirmatory study: its ratio and effect d, the paired
-    runs for ``target`` power in a Holm family of ``tests`` (its first step, alpha 0.05 / tests;
-    ``oymb.analysis.power``), and the power at each of ``runs``."""
+    runs for ``target`` power in a Holm family of ``tests`` (its first step, alpha 0.05 / tests), and
+    the power at each of ``runs``: a paired t-test's, by the noncentral t (``oymb.analysis.power``).
+    The d is this study's own, measured on the runs that made the comparison a lead, so it tends to
+    overstate the effect a next study meets: its run counts are a floor."""
     from oymb.analysis.power import power, runs_for
 
     alpha = ALPHA / tests
@@ -250,8 +264,10 @@ def leads(table: pd.DataFrame, tests: int, target: float = 0.8,
         rows.append({"family": row.family, "cell": row.cell, "variant": row.variant,
                      "baseline": row.baseline, "ratio": row.ratio, "ratio_ci_low": row.ratio_ci_low,
                      "ratio_ci_high": row.ratio_ci_high, "verdict": row.verdict, "effect_d": d,
-                     f"runs_for_{target:.0%}_power": runs_for(d, alpha) if np.isfinite(d) and d else np.nan,
-                     **{f"power_at_{n}": power(d, n, alpha) if np.isfinite(d) else np.nan for n in runs}})
+                     f"runs_for_{target:.0%}_power": runs_for(d, alpha, target, exact=True)
+                     if np.isfinite(d) and d else np.nan,
+                     **{f"power_at_{n}": power(d, n, alpha, exact=True) if np.isfinite(d) else np.nan
+                        for n in runs}})
     return pd.DataFrame(rows, columns=None if rows else LEAD_COLUMNS)
 
 
@@ -315,3 +331,43 @@ def family_rows(table: pd.DataFrame, design: list[Cell], family: str,
              for name in rows.cell]
     rows.insert(3, "moved", moved)
     return rows.reset_index(drop=True)
+
+
+def ratio_of_ratios(first: pd.DataFrame, second: pd.DataFrame, seed: int = 0) -> tuple[float, float, float]:
+    """How many times the first ratio is the second: ``first`` and ``second`` each a (variant,
+    baseline) pair of paired final successes (columns in that order), the ratio of their ratios
+    with a 95% BCa interval that resamples each one's runs in pairs, the two independently
+    (``scipy.stats.bootstrap`` over run positions). Descriptive: the studies' decision rule judges
+    each ratio alone, not their contrast. NaN where either baseline's mean is 0."""
+    a, b = first.to_numpy(float).T, second.to_numpy(float).T
+    if a[1].mean() <= 0 or b[1].mean() <= 0 or len(a[0]) < 2 or len(b[0]) < 2:
+        return np.nan, np.nan, np.nan
+
+    def contrast(i, j, axis=-1):
+        i, j = i.astype(np.int64), j.astype(np.int64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return (a[0][i].mean(axis) / a[1][i].mean(axis)) / (b[0][j].mean(axis) / b[1][j].mean(axis))
+
+    value = float(contrast(np.arange(len(a[0])), np.arange(len(b[0]))))
+    with np.errstate(all="ignore"):
+        found = stats.bootstrap((np.arange(len(a[0]), dtype=float), np.arange(len(b[0]), dtype=float)),
+                                contrast, paired=False, vectorized=True, method="BCa", n_resamples=RESAMPLES,
+                                confidence_level=CONFIDENCE, random_state=seed).confidence_interval
+    low, high = float(found.low), float(found.high)
+    return (value, low, high) if np.isfinite([low, high]).all() else (value, np.nan, np.nan)
+
+
+CONTRAST_COLUMNS = ["against", "ratio_over_it", "ratio_over_it_low", "ratio_over_it_high"]
+
+
+def against(rows: pd.DataFrame, cells: Cells, reference: str, variant: str = "oymb") -> pd.DataFrame:
+    """``rows`` (``family_rows``) with each comparison's ratio over ``reference``'s (``variant``
+    against the row's baseline in that cell; ``ratio_of_ratios``): does OYMB's effect there
+    differ from its effect in the reference cell? The reference's own row has none."""
+    found = []
+    for row in rows.itertuples():
+        mine = run_finals(cells[row.cell][0])[[row.variant, row.baseline]].dropna()
+        theirs = run_finals(cells[reference][0])[[variant, row.baseline]].dropna()
+        own = row.cell == reference and row.variant == variant
+        found.append([reference, *((np.nan,) * 3 if own else ratio_of_ratios(mine, theirs))])
+    return pd.concat([rows, pd.DataFrame(found, columns=CONTRAST_COLUMNS, index=rows.index)], axis=1)
