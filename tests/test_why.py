@@ -231,9 +231,11 @@ def test_leads_are_the_comparisons_with_a_verdict_or_an_interval_off_one_with_th
         "family": ["f", "f", "f"], "cell": ["a", "b", "c"], "variant": ["oymb"] * 3, "baseline": ["her"] * 3,
         "ratio": [2.0, 1.1, 0.5], "ratio_ci_low": [1.2, 0.8, 0.3], "ratio_ci_high": [3.0, 1.4, 0.9],
         "verdict": ["inconclusive", "inconclusive", "hurts"], "effect_d": [1.0, 0.1, -0.8]})
-    assert list(leads(table[table.cell == "b"], tests=1).columns)[:8] == ["family", "cell", "variant",
-        "baseline", "ratio", "ratio_ci_low", "ratio_ci_high", "verdict"]  # no lead: still a header
     found = leads(table, tests=2)
+    none = leads(table[table.cell == "b"], tests=2)  # no lead: still the whole header
+    assert none.empty and list(none.columns) == list(found.columns)
+    assert list(found.columns)[:8] == ["family", "cell", "variant", "baseline", "ratio", "ratio_ci_low",
+                                       "ratio_ci_high", "verdict"]
     assert list(found.cell) == ["a", "c"]
     exact = {"exact": True}  # a paired t-test's power, not the normal approximation's
     assert found["runs_for_80%_power"].tolist() == [runs_for(1.0, 0.025, **exact),

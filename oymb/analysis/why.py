@@ -257,6 +257,7 @@ def leads(table: pd.DataFrame, tests: int, target: float = 0.8,
     from oymb.analysis.power import power, runs_for
 
     alpha = ALPHA / tests
+    planned = [f"runs_for_{target:.0%}_power", *(f"power_at_{n}" for n in runs)]
     found = table[(table.verdict != "inconclusive") | (table.ratio_ci_low > 1) | (table.ratio_ci_high < 1)]
     rows = []
     for row in found.itertuples():
@@ -264,16 +265,15 @@ def leads(table: pd.DataFrame, tests: int, target: float = 0.8,
         rows.append({"family": row.family, "cell": row.cell, "variant": row.variant,
                      "baseline": row.baseline, "ratio": row.ratio, "ratio_ci_low": row.ratio_ci_low,
                      "ratio_ci_high": row.ratio_ci_high, "verdict": row.verdict, "effect_d": d,
-                     f"runs_for_{target:.0%}_power": runs_for(d, alpha, target, exact=True)
-                     if np.isfinite(d) and d else np.nan,
-                     **{f"power_at_{n}": power(d, n, alpha, exact=True) if np.isfinite(d) else np.nan
-                        for n in runs}})
-    return pd.DataFrame(rows, columns=None if rows else LEAD_COLUMNS)
+                     planned[0]: runs_for(d, alpha, target, exact=True) if np.isfinite(d) and d else np.nan,
+                     **{name: power(d, n, alpha, exact=True) if np.isfinite(d) else np.nan
+                        for name, n in zip(planned[1:], runs)}})
+    return pd.DataFrame(rows, columns=[*LEAD_COLUMNS, *planned])
 
 
 LEAD_COLUMNS = ["family", "cell", "variant", "baseline", "ratio", "ratio_ci_low", "ratio_ci_high", "verdict",
                 "effect_d"]
-"""The leads table's columns when it has no row (a table read back must have a header)."""
+"""The leads table's columns before its planned runs and power (a table with no row keeps them all)."""
 
 
 def agent_and_task(cell: Cell) -> tuple[str, str]:
