@@ -183,7 +183,9 @@ def test_the_why_notebook_renders_every_table_from_the_cells(rendered):
     assert list(zip(crossing.agent, crossing.task, crossing.moved)) == [
         ("lockstep", "bitflip-8", "episodes=40, capacity=640"),  # its budget, and the memory that follows it
         ("sb3", "bitflip-4", "(SB3 runner)")]
-    assert list(crossing.against) == ["X-sb3-bitflip"] * 2 and np.isnan(crossing.ratio_over_it[1])  # its own
+    assert list(crossing.columns) == why.FAMILY_COLUMNS
+    assert list(crossing.cell) == ["X-lockstep-bitflip", "X-sb3-bitflip"]
+    assert np.isnan(crossing.ratio_over_it[1])  # the reference's own row has no ratio over itself
     settings = pd.read_csv(tables / "why_settings.csv")
     assert list(settings.moved) == ["target_update=50"]
     cost = pd.read_csv(tables / "why_cost.csv").set_index("family")
@@ -285,3 +287,33 @@ def test_the_committed_pilot_table_is_recomputed_from_its_cells_and_shown():
             for cell in load_study(study)}
     assert_same_table(pd.read_csv(DATA / "tables" / "why_pilot.csv"), pilot_table(cells, jobs), "why_pilot")
     assert_report_shows(("why_pilot",))
+
+
+def test_a_family_table_shows_its_rows_settings_moved_and_ratios_over_the_reference(tmp_path):
+    from oymb.analysis.why import FAMILY_COLUMNS, family_table
+    from oymb.experiments.study import load_study
+
+    path = tmp_path / "s.toml"
+    path.write_text('[cells.a]\ntask = "bitflip-8"\n[cells.b]\ntask = "bitflip-8"\nbatch_size = 32\n')
+    design = load_study(path)
+    rng = np.random.default_rng(1)
+
+    def rows_of(her, oymb):
+        return pd.DataFrame([{"variant": v, "run": r, "episode": 0, "cumulative_successes": int(x)}
+                             for v, xs in (("her", her), ("oymb", oymb)) for r, x in enumerate(xs)])
+
+    her = rng.integers(20, 40, 8)
+    treated = 2 * her + rng.integers(0, 9, 8)
+    cells = {"a": (rows_of(her, her + rng.integers(0, 5, 8)), None), "b": (rows_of(her, treated), None)}
+    verdicts = pd.DataFrame({"family": ["f", "f", "g"], "cell": ["a", "b", "a"], "variant": ["oymb"] * 3,
+                             "baseline": ["her"] * 3, "ratio": [1.0, 2.0, 1.0],
+                             **{c: 0.0 for c in FAMILY_COLUMNS if c not in
+                                ("cell", "agent", "task", "moved", "variant", "baseline", "ratio", "verdict")
+                                and not c.startswith("ratio_over")},
+                             "verdict": ["inconclusive", "helps", "inconclusive"]})
+    found = family_table(verdicts, design, cells, "f", "a", base="a")
+    assert list(found.columns) == FAMILY_COLUMNS and list(found.cell) == ["a", "b"]  # its family only
+    assert list(found.moved) == ["none", "batch_size=32"]
+    first = cells["a"][0].groupby("variant").cumulative_successes.mean()
+    expected = (treated.mean() / her.mean()) / (first["oymb"] / first["her"])
+    assert np.isnan(found.ratio_over_it[0]) and found.ratio_over_it[1] == pytest.approx(expected)

@@ -371,3 +371,18 @@ def against(rows: pd.DataFrame, cells: Cells, reference: str, variant: str = "oy
         own = row.cell == reference and row.variant == variant
         found.append([reference, *((np.nan,) * 3 if own else ratio_of_ratios(mine, theirs))])
     return pd.concat([rows, pd.DataFrame(found, columns=CONTRAST_COLUMNS, index=rows.index)], axis=1)
+
+
+FAMILY_COLUMNS = ["cell", "agent", "task", "moved", "variant", "baseline", "runs", "baseline_final_mean",
+                  "variant_final_mean", "ratio", "ratio_ci_low", "ratio_ci_high", "p_holm", "verdict",
+                  "baseline_eval", "variant_eval", "extra_share", "reuse_per_update", "overestimation",
+                  "ratio_over_it", "ratio_over_it_low", "ratio_over_it_high"]
+"""What a family's table shows (``why_table`` holds every column, the p-values and effects included)."""
+
+
+def family_table(table: pd.DataFrame, design: list[Cell], cells: Cells, family: str, reference: str,
+                 base: str | None = None) -> pd.DataFrame:
+    """A family's rows as the report shows them: ``family_rows`` (settings moved from ``base``, or
+    from the task's defaults) with each ratio over ``reference``'s (``against``), in
+    ``FAMILY_COLUMNS``."""
+    return against(family_rows(table, design, family, base), cells, reference)[FAMILY_COLUMNS]
