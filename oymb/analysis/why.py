@@ -176,7 +176,7 @@ def every_cell(root: Path | str, repository: Path | str = ".",
                studies: dict[str, tuple[str, str]] = STUDIES) -> dict[tuple[str, str], tuple]:
     """Every committed cell, keyed (study, cell): the paper-scale tasks
     (``paper``) and the cells of ``studies`` (each a study file under ``repository`` and a folder
-    under ``root``)."""
+    under ``root``, or an absolute one)."""
     root, repository = Path(root), Path(repository)
     cells = {}
     for task in PAPER_TASKS:
