@@ -217,7 +217,7 @@ why: | $(STAMP)
 	$(MAKE) data/notebooks/why.ipynb
 
 WHY_WRITES := figures/why_gain.png \
-	$(foreach t,verdicts crossing settings mountaincar gains ordering cost leads,tables/why_$(t).csv tables/why_$(t).md)
+	$(foreach t,verdicts crossing settings mountaincar gains ordering ordering_by_runner cost leads,tables/why_$(t).csv tables/why_$(t).md)
 WHY_READS := $(foreach s,confirm fidelity study study-sb3 why,$(sort $(wildcard data/$(s)/*/*.csv.gz data/$(s)/*/*.json))) \
 	$(foreach t,$(TASKS),data/results/$(t).csv.gz data/results/$(t).json data/results/$(t).diagnostics.csv.gz)
 $(eval $(call job,data,why,notebooks/why.ipynb,studies/why.toml studies/confirm.toml studies/fidelity.toml \

@@ -196,6 +196,8 @@ def test_the_why_notebook_renders_every_table_from_the_cells(rendered):
     gains = pd.read_csv(tables / "why_gains.csv")
     assert set(gains.study) == {"why"} and len(gains) == 4  # only this root's cells
     assert set(pd.read_csv(tables / "why_ordering.csv").predictor) == set(PREDICTORS)
+    within = pd.read_csv(tables / "why_ordering_by_runner.csv")
+    assert set(within.runner) == {"lockstep", "sb3"} and len(within) == 2 * len(PREDICTORS)
 
 
 def test_a_setting_moved_is_named_against_its_base_cell(tmp_path):
@@ -317,3 +319,18 @@ def test_a_family_table_shows_its_rows_settings_moved_and_ratios_over_the_refere
     first = cells["a"][0].groupby("variant").cumulative_successes.mean()
     expected = (treated.mean() / her.mean()) / (first["oymb"] / first["her"])
     assert np.isnan(found.ratio_over_it[0]) and found.ratio_over_it[1] == pytest.approx(expected)
+
+
+def test_the_ordering_within_each_runner_ranks_its_own_cells():
+    from oymb.analysis.why import ordering_by_runner
+
+    cells = {("s", f"l{k}"): (cell([2, 2], [k, k], oymb_share=0.1 * k), None) for k in (1, 2, 3, 4)}
+    for k in (1, 2, 3, 4):  # SB3's cells: the gain falls as OYMB's share grows
+        frame = cell([2, 2], [k, k], oymb_share=0.5 - 0.1 * k).rename(columns={"nonzero_fraction": "batch_success"})
+        cells[("s", f"b{k}")] = (frame, None)
+    table = gain_table(cells)
+    assert list(table.runner) == ["lockstep"] * 4 + ["sb3"] * 4
+    within = ordering_by_runner(table).set_index(["runner", "predictor"])
+    assert within.spearman_rho["lockstep", "extra_share"] == pytest.approx(1.0)
+    assert within.spearman_rho["sb3", "extra_share"] == pytest.approx(-1.0)
+    assert (within.cells.xs("extra_share", level="predictor") == 4).all()

@@ -95,10 +95,16 @@ def gain_table(cells: dict[tuple[str, str], tuple[pd.DataFrame, pd.DataFrame | N
     rows = []
     for (study, cell), (frame, diagnostics) in cells.items():
         if {variant, baseline} <= set(frame.variant.unique()):
-            rows.append({"study": study, "cell": cell,
+            rows.append({"study": study, "cell": cell, "runner": _runner(frame),
                          **cell_facts(frame, diagnostics, variant, baseline)})
-    columns = ["study", "cell", "runs", "her_final_mean", "oymb_final_mean", "gain", *PREDICTORS, "reuse"]
+    columns = ["study", "cell", "runner", "runs", "her_final_mean", "oymb_final_mean", "gain", *PREDICTORS,
+               "reuse"]
     return pd.DataFrame(rows, columns=columns)
+
+
+def _runner(frame: pd.DataFrame) -> str:
+    """Which runner trained a cell's rows, by its batch share's column (``BATCH_SHARE``)."""
+    return "lockstep" if BATCH_SHARE[0] in frame.columns else "sb3"
 
 
 def ordering(table: pd.DataFrame) -> pd.DataFrame:
@@ -115,6 +121,15 @@ def ordering(table: pd.DataFrame) -> pd.DataFrame:
     found = pd.DataFrame(rows)
     return found.sort_values("spearman_rho", key=np.abs, ascending=False, na_position="last",
                              kind="stable").reset_index(drop=True)
+
+
+def ordering_by_runner(table: pd.DataFrame) -> pd.DataFrame:
+    """``ordering`` within each runner's cells (``gain_table``'s ``runner``), lockstep first: a
+    candidate may order one runner's gains and not the other's, or rank the two runners apart."""
+    parts = [ordering(table[table.runner == runner]).assign(runner=runner)
+             for runner in sorted(table.runner.unique())]
+    columns = ["runner", "predictor", "meaning", "cells", "spearman_rho", "p_value"]
+    return pd.concat(parts, ignore_index=True)[columns] if parts else pd.DataFrame(columns=columns)
 
 
 def pilot_table(cells: dict[str, tuple[pd.DataFrame, pd.DataFrame | None]], jobs: dict[str, list[dict]],
