@@ -326,7 +326,8 @@ def test_the_ordering_within_each_runner_ranks_its_own_cells():
 
     cells = {("s", f"l{k}"): (cell([2, 2], [k, k], oymb_share=0.1 * k), None) for k in (1, 2, 3, 4)}
     for k in (1, 2, 3, 4):  # SB3's cells: the gain falls as OYMB's share grows
-        frame = cell([2, 2], [k, k], oymb_share=0.5 - 0.1 * k).rename(columns={"nonzero_fraction": "batch_success"})
+        frame = cell([2, 2], [k, k], oymb_share=0.5 - 0.1 * k)
+        frame = frame.rename(columns={"nonzero_fraction": "batch_success"})
         cells[("s", f"b{k}")] = (frame, None)
     table = gain_table(cells)
     assert list(table.runner) == ["lockstep"] * 4 + ["sb3"] * 4
