@@ -77,8 +77,19 @@ def test_power_and_runs_agree_and_fix_the_replications_counts():
     assert power(0.49, 20, 0.05 / 3) == pytest.approx(0.42, abs=0.01)  # why Robo hard got 44 runs
     assert power(0.0, 1000, 0.05) == pytest.approx(0.025)  # no effect: one tail's alpha
     # the paired t-test's own power (the noncentral t), below the approximation's at few runs
-    assert power(0.0, 12, 0.05, exact=True) == pytest.approx(0.05)  # no effect: both tails' alpha
+    assert power(0.0, 12, 0.05, exact=True) == pytest.approx(0.025)  # no effect: its direction's tail
     t_power = power(1.0, 12, 0.05 / 3, exact=True)
     assert t_power == pytest.approx(0.73, abs=0.01) and t_power < power(1.0, 12, 0.05 / 3)
     n = runs_for(1.0, 0.05 / 3, exact=True)
     assert n == 14 and power(1.0, n, 0.05 / 3, exact=True) >= 0.8 > power(1.0, n - 1, 0.05 / 3, exact=True)
+
+
+def test_a_planned_run_count_is_one_the_permutation_test_can_pass():
+    from oymb.analysis.power import permutation_floor, runs_for
+    from oymb.analysis.stats import compare
+
+    assert permutation_floor(0.05) == 6 and permutation_floor(0.05 / 6) == 8  # 2 / 2^n below alpha
+    assert runs_for(3.0, 0.05 / 2, exact=True) >= permutation_floor(0.05 / 2)  # a huge effect's floor
+    for n, alpha in ((5, 0.05), (6, 0.05)):  # every pair gains: the smallest p there is
+        p = compare(np.arange(n) + 10.0, np.arange(n, dtype=float)).p_value
+        assert (p < alpha) == (n >= permutation_floor(alpha)), (n, p)

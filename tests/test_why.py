@@ -250,18 +250,31 @@ def test_leads_are_the_comparisons_with_a_verdict_or_an_interval_off_one_with_th
         runs_for(1.0, 0.025, 0.9, **exact), runs_for(-0.8, 0.025, 0.9, **exact)]
 
 
-def test_a_ratio_over_anothers_resamples_each_cells_pairs_and_names_its_reference():
+def test_a_ratio_over_anothers_resamples_the_shared_runs_together_and_names_its_reference():
+    from scipy import stats
+
+    from oymb.analysis.stats import CONFIDENCE, RESAMPLES
     from oymb.analysis.why import against, ratio_of_ratios
 
     rng = np.random.default_rng(0)
     doubled = pd.DataFrame({"oymb": rng.poisson(20, 12), "her": rng.poisson(10, 12)})
-    even = pd.DataFrame({"oymb": rng.poisson(10, 12), "her": rng.poisson(10, 12)})
+    even = pd.DataFrame({"oymb": rng.poisson(10, 20), "her": rng.poisson(10, 20)})
     value, low, high = ratio_of_ratios(doubled, even)
-    expected = (doubled.oymb.mean() / doubled.her.mean()) / (even.oymb.mean() / even.her.mean())
+    shared = even.iloc[:12]  # the runs both have (the same seeds)
+    expected = (doubled.oymb.mean() / doubled.her.mean()) / (shared.oymb.mean() / shared.her.mean())
     assert value == pytest.approx(expected) and low < value < high and low > 1
     value, low, high = ratio_of_ratios(doubled, doubled)
-    assert value == 1 and low < 1 < high
+    assert value == 1 and np.isnan([low, high]).all()  # every resample gives 1: no interval
+    # a shared arm (HER's, in two comparisons) is resampled as one: the contrast is then real / oymb
+    real = pd.DataFrame({"oymb-real": rng.poisson(15, 12), "her": doubled.her})
+    value, low, high = ratio_of_ratios(real, doubled)
+    treated, reference = real["oymb-real"].to_numpy(), doubled.oymb.to_numpy()
+    alone = stats.bootstrap((np.arange(12, dtype=float),), lambda i, axis=-1: (
+        treated[i.astype(int)].mean(axis) / reference[i.astype(int)].mean(axis)), vectorized=True,
+        method="BCa", n_resamples=RESAMPLES, confidence_level=CONFIDENCE, random_state=0).confidence_interval
+    assert (low, high) == pytest.approx((alone.low, alone.high), rel=1e-3)  # (ties order apart)
     assert np.isnan(ratio_of_ratios(doubled, even.assign(her=0))).all()  # no ratio to divide by
+    assert np.isnan(ratio_of_ratios(doubled, even.assign(oymb=0))).all()  # nor by a ratio of 0
 
     def rows_of(frame):
         return pd.DataFrame([{"variant": v, "run": r, "episode": 0, "cumulative_successes": int(x)}

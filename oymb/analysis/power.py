@@ -31,22 +31,30 @@ def effect(variant: np.ndarray, baseline: np.ndarray) -> float:
 
 
 def power(d: float, runs: int, alpha: float, exact: bool = False) -> float:
-    """The chance a two-sided test at ``alpha`` finds an effect ``d`` with ``runs`` paired runs
-    (``exact``: the paired t-test's, by the noncentral t; else the normal approximation)."""
+    """The chance a two-sided test at ``alpha`` finds an effect ``d`` with ``runs`` paired runs, in
+    its direction (a verdict is "helps" or "hurts"; ``exact``: the paired t-test's, by the
+    noncentral t; else the normal approximation)."""
     if not exact:
         return float(stats.norm.cdf(abs(d) * math.sqrt(runs) - stats.norm.ppf(1 - alpha / 2)))
     df, shift = runs - 1, abs(d) * math.sqrt(runs)
-    critical = stats.t.ppf(1 - alpha / 2, df)
-    return float(stats.nct.sf(critical, df, shift) + stats.nct.cdf(-critical, df, shift))
+    return float(stats.nct.sf(stats.t.ppf(1 - alpha / 2, df), df, shift))
+
+
+def permutation_floor(alpha: float) -> int:
+    """The fewest paired runs whose exact paired permutation test (the decision rule's,
+    ``oymb.analysis.stats``) can give a two-sided p below ``alpha`` at all: its smallest p is
+    2 / 2^runs."""
+    return max(2, math.floor(math.log2(2 / alpha)) + 1)
 
 
 def runs_for(d: float, alpha: float, target: float = 0.8, exact: bool = False) -> int:
     """The paired runs that give ``target`` power against effect ``d`` at ``alpha`` (``exact`` as
-    for ``power``: the fewest, from 2, whose t-test power reaches ``target``)."""
+    for ``power``: the fewest whose t-test power reaches ``target``, and never fewer than the
+    permutation test needs, ``permutation_floor``)."""
     approximate = math.ceil(((stats.norm.ppf(1 - alpha / 2) + stats.norm.ppf(target)) / abs(d)) ** 2)
     if not exact:
         return approximate
-    runs = max(2, approximate)  # the t-test's power is below the normal one's: never fewer runs
+    runs = max(permutation_floor(alpha), approximate)  # the t-test's power is below the normal one's
     while power(d, runs, alpha, exact=True) < target:
         runs += 1
     return runs

@@ -4,17 +4,20 @@ quantities that might order it, and how well each does, across the cells of ever
 A cell's gain is OYMB's mean final successes over HER's on its paired runs (the ratio the study
 tables judge). The candidates are read from HER's arm, which a user can measure before trying
 OYMB (its real-goal success rate, its minibatches' success share), and from OYMB's arm (the
-extra success share it gives) and diagnostics where the cell has them (its reuse of pooled tuples,
-per episode in lockstep and per ``diagnostics_every`` steps in Stable-Baselines3, so not comparable
-across runners, and the same per update, which is; its over-estimation against HER's, lockstep
-only). How well each orders the gains
-is Spearman's rank correlation (``scipy.stats.spearmanr``) over the cells that have it.
+extra success share it gives) and diagnostics where the cell has them (its reuse: draws per drawn
+pooled tuple, per episode in lockstep and per ``diagnostics_every`` steps in Stable-Baselines3, so
+not comparable across runners; the same per update, which is the draws per pooled tuple per update
+where a period draws every pooled tuple and is at least 1 / its updates where it does not, so it
+compares across runners only above that floor; its over-estimation against HER's, lockstep only).
+How well each orders the gains is Spearman's rank correlation (``scipy.stats.spearmanr``) over the
+cells that have it.
 """
 
 from __future__ import annotations
 
 import json
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +37,7 @@ PREDICTORS = {
     "her_success_rate": "HER's real-goal successes per episode",
     "her_batch_share": "HER's share of successful tuples in a minibatch",
     "extra_share": "OYMB's share of successful tuples in a minibatch minus HER's",
-    "reuse_per_update": "OYMB's draws per pooled tuple per update (the larger of its pools' means)",
+    "reuse_per_update": "OYMB's draws per drawn pooled tuple per update (the larger of its pools' means)",
     "overestimation": "OYMB's mean Q(s0) - discounted return, minus HER's",
 }
 """The quantities that might order a cell's gain (``cell_facts`` reads each), in the words of the
@@ -350,24 +353,29 @@ def family_rows(table: pd.DataFrame, design: list[Cell], family: str,
 
 def ratio_of_ratios(first: pd.DataFrame, second: pd.DataFrame, seed: int = 0) -> tuple[float, float, float]:
     """How many times the first ratio is the second: ``first`` and ``second`` each a (variant,
-    baseline) pair of paired final successes (columns in that order), the ratio of their ratios
-    with a 95% BCa interval that resamples each one's runs in pairs, the two independently
-    (``scipy.stats.bootstrap`` over run positions). Descriptive: the studies' decision rule judges
-    each ratio alone, not their contrast. NaN where either baseline's mean is 0."""
-    a, b = first.to_numpy(float).T, second.to_numpy(float).T
-    if a[1].mean() <= 0 or b[1].mean() <= 0 or len(a[0]) < 2 or len(b[0]) < 2:
+    baseline) pair of paired final successes (columns in that order, indexed by run), the ratio of
+    their ratios on the runs both have, with a 95% BCa interval that resamples those runs together
+    (``scipy.stats.bootstrap`` over run positions): a study's cells share seeds by run number, and
+    two comparisons may share an arm (MountainCar's HER), so the two are not independent.
+    Descriptive: the studies' decision rule judges each ratio alone, not their contrast. NaN where
+    fewer than 2 runs are shared or either ratio is undefined (a mean of 0 below it or, for the
+    second, above it)."""
+    common = first.index.intersection(second.index)
+    a, b = first.loc[common].to_numpy(float).T, second.loc[common].to_numpy(float).T
+    if len(common) < 2 or a[1].mean() <= 0 or b[1].mean() <= 0 or b[0].mean() <= 0:
         return np.nan, np.nan, np.nan
 
-    def contrast(i, j, axis=-1):
-        i, j = i.astype(np.int64), j.astype(np.int64)
+    def contrast(i, axis=-1):
+        i = i.astype(np.int64)
         with np.errstate(divide="ignore", invalid="ignore"):
-            return (a[0][i].mean(axis) / a[1][i].mean(axis)) / (b[0][j].mean(axis) / b[1][j].mean(axis))
+            return (a[0][i].mean(axis) / a[1][i].mean(axis)) / (b[0][i].mean(axis) / b[1][i].mean(axis))
 
-    value = float(contrast(np.arange(len(a[0])), np.arange(len(b[0]))))
-    with np.errstate(all="ignore"):
-        found = stats.bootstrap((np.arange(len(a[0]), dtype=float), np.arange(len(b[0]), dtype=float)),
-                                contrast, paired=False, vectorized=True, method="BCa", n_resamples=RESAMPLES,
-                                confidence_level=CONFIDENCE, random_state=seed).confidence_interval
+    value = float(contrast(np.arange(len(common))))
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a degenerate resample gives NaN bounds, handled below
+        found = stats.bootstrap((np.arange(len(common), dtype=float),), contrast, vectorized=True,
+                                method="BCa", n_resamples=RESAMPLES, confidence_level=CONFIDENCE,
+                                random_state=seed).confidence_interval
     low, high = float(found.low), float(found.high)
     return (value, low, high) if np.isfinite([low, high]).all() else (value, np.nan, np.nan)
 
