@@ -1,6 +1,9 @@
 """What the tests of committed data share: a committed table against the one the code computes
-from its sources, and REPORT.md showing committed tables and figures as they are."""
+from its sources, REPORT.md showing committed tables and figures as they are, and a study file
+fixed in git before its data."""
 
+import json
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -31,3 +34,22 @@ def assert_report_shows(tables: tuple[str, ...], figures: tuple[str, ...] = ()) 
             f"REPORT.md does not show data/tables/{name}.md as it is"
     for name in figures:
         assert f"(data/figures/{name}.png)" in report and (DATA / "figures" / f"{name}.png").exists(), name
+
+
+def git(*args: str) -> str:
+    return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
+
+
+def assert_fixed_before_its_data(study: str, folder: str, also: tuple[str, ...] = ()) -> None:
+    """The study file ``study`` was added in one commit and never changed after it, and that commit
+    is an ancestor of, and not among, the commits of ``data/<folder>``, of the commit its first cell
+    ran at and of ``also``."""
+    added = git("log", "--diff-filter=A", "--format=%H", "--", study).splitlines()
+    assert len(added) == 1
+    fixed = added[0]
+    assert git("log", "--format=%H", f"{fixed}..HEAD", "--", study) == ""
+    ran_at = json.loads(next((DATA / folder).glob("*/*.json")).read_text())["provenance"]["git_commit"]
+    data_commits = git("log", "--format=%H", "--", f"data/{folder}").splitlines()
+    assert data_commits and fixed not in data_commits
+    for commit in [ran_at, *also, *data_commits]:  # each descends from the study file's commit
+        subprocess.run(["git", "merge-base", "--is-ancestor", fixed, commit], cwd=ROOT, check=True)

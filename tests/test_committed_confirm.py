@@ -5,12 +5,11 @@ decision rule by hand."""
 
 import hashlib
 import json
-import subprocess
 
 import numpy as np
 import pandas as pd
 import pytest
-from committed_helpers import DATA, ROOT, assert_report_shows, assert_same_table
+from committed_helpers import DATA, ROOT, assert_fixed_before_its_data, assert_report_shows, assert_same_table
 from scipy import stats
 
 from oymb.analysis import aggregates, confirm_report
@@ -22,9 +21,6 @@ STUDY = ROOT / "studies" / "confirm.toml"
 TABLES = ("verdicts", "aggregates", "learning", "difficulty", "batches", "goals", "fetch_steps")
 FIGURES = ("forest", "pairs", "profiles", "difficulty", "rivals", "goals")
 
-
-def git(*args: str) -> str:
-    return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
 
 
 @pytest.fixture(scope="module")
@@ -60,15 +56,7 @@ def test_every_cell_is_committed_at_its_runs_and_seeds_from_one_clean_commit_and
 
 
 def test_the_study_file_was_registered_before_any_result_and_never_changed():
-    added = git("log", "--diff-filter=A", "--format=%H", "--", "studies/confirm.toml").splitlines()
-    assert len(added) == 1
-    registered = added[0]
-    assert git("log", "--format=%H", f"{registered}..HEAD", "--", "studies/confirm.toml") == ""
-    ran_at = json.loads(next((DATA / "confirm").glob("*/*.json")).read_text())["provenance"]["git_commit"]
-    data_commits = git("log", "--format=%H", "--", "data/confirm").splitlines()
-    assert data_commits and registered not in data_commits
-    for commit in [ran_at, *data_commits]:  # each descends from the registration
-        subprocess.run(["git", "merge-base", "--is-ancestor", registered, commit], cwd=ROOT, check=True)
+    assert_fixed_before_its_data("studies/confirm.toml", "confirm")
 
 
 def test_verdicts_agree_with_the_committed_cells(cells, verdicts):

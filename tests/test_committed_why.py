@@ -4,12 +4,11 @@ greedy evaluation, every table the report shows recomputed from the cells, and i
 
 import hashlib
 import json
-import subprocess
 
 import numpy as np
 import pandas as pd
 import pytest
-from committed_helpers import DATA, ROOT, assert_report_shows, assert_same_table
+from committed_helpers import DATA, ROOT, assert_fixed_before_its_data, assert_report_shows, assert_same_table
 
 from oymb.analysis import why
 from oymb.analysis.stats import ALPHA, holm
@@ -18,9 +17,6 @@ from oymb.experiments.study import cell_paths, check_record, load_hypotheses, lo
 STUDY = ROOT / "studies" / "why.toml"
 SHOWN = ("crossing", "settings", "mountaincar", "ordering", "ordering_by_runner", "cost", "leads")
 
-
-def git(*args: str) -> str:
-    return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
 
 
 def table(stem: str) -> pd.DataFrame:
@@ -63,18 +59,10 @@ def test_every_cell_is_committed_at_its_runs_and_seeds_from_one_clean_commit_and
 
 
 def test_the_study_file_was_fixed_before_any_result_and_never_changed():
-    added = git("log", "--diff-filter=A", "--format=%H", "--", "studies/why.toml").splitlines()
-    assert len(added) == 1
-    fixed = added[0]
-    assert git("log", "--format=%H", f"{fixed}..HEAD", "--", "studies/why.toml") == ""
-    ran_at = json.loads(next((DATA / "why").glob("*/*.json")).read_text())["provenance"]["git_commit"]
-    data_commits = git("log", "--format=%H", "--", "data/why").splitlines()
-    assert data_commits and fixed not in data_commits
     sessions = json.loads((DATA / "why" / "study.json").read_text())["sessions"]
     ran = [session["provenance"]["git_commit"] for session in sessions]
     assert ran and all(len(c) == 40 and not c.endswith("-dirty") for c in ran)
-    for commit in [ran_at, *ran, *data_commits]:  # each descends from the study file's commit
-        subprocess.run(["git", "merge-base", "--is-ancestor", fixed, commit], cwd=ROOT, check=True)
+    assert_fixed_before_its_data("studies/why.toml", "why", also=tuple(ran))
 
 
 def test_every_registered_comparison_is_judged_once_with_its_runs(verdicts):
