@@ -35,7 +35,7 @@ SB3_SOURCES := oymb/integrations/sb3.py oymb/integrations/sb3_pools.py oymb/core
 	oymb/core/checks.py oymb/core/box.py oymb/core/registry.py oymb/experiments/sb3_runner.py oymb/kernels.py \
 	oymb/envs/tasks.py oymb/envs/bitflip.py oymb/envs/goal_envs.py oymb/envs/robo.py
 
-.PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo why-pilot why zoo-maze-pilot bench clean-smoke
+.PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo why-pilot why why-rule zoo-maze-pilot bench clean-smoke
 .DELETE_ON_ERROR:
 
 # torch through pip, which reads this machine's pip settings (here a CPU build on disk, where uv
@@ -215,6 +215,10 @@ $(eval $(call job,data,why_pilot,notebooks/why_pilot.ipynb,studies/why-pilot.tom
 why: | $(STAMP)
 	$(PY) -m oymb study studies/why.toml --out data/why $(STUDY_ARGS)
 	$(MAKE) data/notebooks/why.ipynb
+
+# exploratory: a rule for lambda (studies/why-rule.toml; docs/design.md, "A rule for lambda")
+why-rule: | $(STAMP)
+	$(PY) -m oymb study studies/why-rule.toml --out data/why-rule $(STUDY_ARGS)
 
 WHY_WRITES := figures/why_gain.png \
 	$(foreach t,verdicts crossing settings mountaincar gains ordering ordering_by_runner cost leads,tables/why_$(t).csv tables/why_$(t).md)

@@ -59,7 +59,7 @@ def test_a_registered_name_or_an_undeclared_setting_is_refused(half):
     capped = type("Capped", (OYMBSampler,), {"settings": (Option("cap", "number", 1.0, "A cap."),)})
     globals()["Capped"] = capped
     with pytest.raises(ValueError, match="declares setting 'cap', which no entry of oymb/core/variants.py"):
-        register(Variant("oymb-capped", "capped", f"{__name__}:Capped"))
+        register(Variant("oymb-cap-setting", "capped", f"{__name__}:Capped"))
 
 
 @pytest.mark.parametrize("value,message", [

@@ -59,6 +59,7 @@ AGREEMENT_CASES = [
     ("robo-multi", 8, "oymb-goals", "future", 20),  # real successes of two goals: a split
     ("robo-medium", 3, "oymb-real", "final", 0),
     ("robo-hard", 2, "oymb-her", "future", 0),
+    ("robo-medium", 3, "oymb-capped", "final", 0),
 ]
 PRIORITISED_CASES = [
     ("robo-medium", 1, "per", "final"),
@@ -74,6 +75,7 @@ RESUME_CASES = {  # each variant's byte-identical resume: (test file, test)
                    "test_a_robo_multi_job_resumed_from_its_checkpoint_chain_gives_the_same_rows"),
     "oymb-real": ("test_one_pool.py", "test_oymb_real_and_oymb_her_train_and_resume_to_the_same_rows"),
     "oymb-her": ("test_one_pool.py", "test_oymb_real_and_oymb_her_train_and_resume_to_the_same_rows"),
+    "oymb-capped": ("test_capped.py", "test_oymb_capped_trains_and_resumes_to_the_same_rows"),
 }
 
 

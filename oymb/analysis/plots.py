@@ -13,9 +13,10 @@ from oymb.analysis.report import in_order
 from oymb.core.variants import BASELINE, VARIANTS
 from oymb.envs import robo
 
-PALETTE = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#F0E442", "#000000")
-"""Okabe and Ito's colour-blind-safe palette: blue, vermillion, green, purple, orange, sky blue,
-yellow, black."""
+PALETTE = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#F0E442", "#000000",
+           "#999999")
+"""Okabe and Ito's colour-blind-safe palette (blue, vermillion, green, purple, orange, sky blue,
+yellow, black) and grey, so that a variant outside the registry still gets a colour of its own."""
 VARIANT_COLOURS = {name: PALETTE[i % len(PALETTE)] for i, name in enumerate(VARIANTS)}
 """Each registry variant's colour in every figure, in the registry's order (HER blue, OYMB
 vermillion, ...): the one place a variant's colour is set."""

@@ -25,6 +25,10 @@ ENTRIES = (
     Variant("oymb-her", "HER + OYMB, relabelled pool only", "oymb.core.samplers.oymb_her:OYMBHerSampler",
             sb3_buffer="oymb.integrations.sb3_pools:OYMBHerReplayBuffer",
             sb3_settings=("lam", "delta", "lam_limit")),
+    Variant("oymb-capped", "HER + OYMB, capped at 2x HER's share",
+            "oymb.core.samplers.oymb_capped:OYMBCappedSampler",
+            sb3_buffer="oymb.integrations.sb3_capped:OYMBCappedReplayBuffer",
+            sb3_settings=("lam", "delta", "lam_limit", "real_split")),
 )
 DEFAULT_VARIANTS = ("her", "oymb")
 BASELINE = "her"

@@ -21,7 +21,8 @@ import torch
 from torch import nn
 
 from oymb.core.agent import init_layers
-from oymb.core.buffer import HerReplayMemory
+from oymb.core.buffer import HER, REAL, HerReplayMemory
+from oymb.core.cap import CAP
 from oymb.core.sampler import draw
 from oymb.core.samplers.one_pool import draw_from
 from oymb.core.schedules import Schedule
@@ -98,6 +99,8 @@ class Implemented(NamedTuple):
     """The box's real part split equally across the goals."""
     pool: str | None = None
     """The one success pool the guaranteed share comes from (None: both, real first)."""
+    capped: bool = False
+    """The guaranteed share at most CAP times the memory's share of successes (HER's own)."""
 
 
 IMPLEMENTED: dict[str, Implemented] = {
@@ -108,6 +111,7 @@ IMPLEMENTED: dict[str, Implemented] = {
     "oymb-goals": Implemented(box=True, prioritised=False, per_goal=True),
     "oymb-real": Implemented(box=True, prioritised=False, per_goal=False, pool="real"),
     "oymb-her": Implemented(box=True, prioritised=False, per_goal=False, pool="relabelled"),
+    "oymb-capped": Implemented(box=True, prioritised=False, per_goal=False, capped=True),
 }
 """Every variant this agent implements, spelled out: nothing is inferred from a variant's
 settings or sampler, so a new sampler is refused here until its reference is written."""
@@ -137,7 +141,7 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
     """Train run ``run`` of ``config`` under ``variant`` (a name in ``oymb.core.variants``) alone."""
     config = config.resolve()
     task = config.spec
-    uses_box, prioritised, split, one_pool = implemented(variant)
+    uses_box, prioritised, split, one_pool, cap = implemented(variant)
     seed = agent_seed(config.seed, run)
     env = make_goal_env(config.task)
     spaces = env.observation_space
@@ -196,10 +200,13 @@ def train_reference(config: TrainConfig, run: int = 0, variant: str = "oymb",
                 continue
 
             # one Adam step on a minibatch: the OYMB box at lambda, the rest uniform or prioritised
+            share = lam
+            if cap:  # at most CAP times the share of successes a uniform draw holds
+                share = min(lam, CAP * ((memory.count[REAL][0] + memory.count[HER][0]) / memory.size[0]))
             if one_pool:  # the other pool counted empty
-                drawn = draw_from(memory, one_pool, np.array([lam]), u[None, 2:], np.array([0]))
+                drawn = draw_from(memory, one_pool, np.array([share]), u[None, 2:], np.array([0]))
             else:
-                drawn = draw(memory, np.array([lam]), u[None, 2:], goal_set=goal_set if split else None)
+                drawn = draw(memory, np.array([share]), u[None, 2:], goal_set=goal_set if split else None)
             indices, weights = drawn.indices[0], np.ones(B)
             if prioritised:
                 priorities.admit(memory)
