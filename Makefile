@@ -219,6 +219,15 @@ why: | $(STAMP)
 # exploratory: a rule for lambda (studies/why-rule.toml; docs/design.md, "A rule for lambda")
 why-rule: | $(STAMP)
 	$(PY) -m oymb study studies/why-rule.toml --out data/why-rule $(STUDY_ARGS)
+	$(MAKE) data/notebooks/why_rule.ipynb
+
+WHY_RULE_WRITES := figures/why_rule_ratios.png \
+	$(foreach t,verdicts rule cost leads,tables/why_rule_$(t).csv tables/why_rule_$(t).md)
+$(eval $(call job,data,why_rule,notebooks/why_rule.ipynb,studies/why-rule.toml \
+	$(call code_file,why-rule,--study studies/why-rule.toml) oymb/analysis/why_rule.py oymb/analysis/why.py \
+	oymb/analysis/confirm_report.py oymb/analysis/power.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
+	$(sort $(wildcard data/why-rule/*/*.csv.gz data/why-rule/*/*.json)),$(WHY_RULE_WRITES),\
+	-p root data -p study studies/why-rule.toml -p out data/why-rule))
 
 WHY_WRITES := figures/why_gain.png \
 	$(foreach t,verdicts crossing settings mountaincar gains ordering ordering_by_runner cost leads,tables/why_$(t).csv tables/why_$(t).md)

@@ -70,7 +70,7 @@ def test_analysis_edits_keep_results_and_checkpoints_and_training_edits_do_not(t
     edit(copy / "oymb" / "training" / "trainer.py", '"""The training loop:', '"""The training loop (edited):')
     assert fingerprint(copy) != before
     refused = oymb(copy, "train", *FAST, "--out", str(out), cwd=tmp_path)
-    assert refused.returncode == 2 and "different config or code version" in refused.stderr
+    assert refused.returncode == 2 and "holds results of other training code;" in refused.stderr
 
 
 def test_a_module_the_trainer_starts_importing_joins_the_fingerprint(tmp_path):

@@ -58,7 +58,7 @@ def test_finished_results_are_reused_and_never_overwritten_by_another_config(tmp
     before = (uninterrupted / "robo-medium.csv.gz").stat().st_mtime_ns
     assert run_cli(uninterrupted).returncode == 0  # the same job: nothing to do
     result = run_cli(uninterrupted, "--lam", "0.5", "--lam-limit", "0.5")
-    assert result.returncode == 2 and "different config" in result.stderr
+    assert result.returncode == 2 and "holds results of other settings;" in result.stderr
     assert (uninterrupted / "robo-medium.csv.gz").stat().st_mtime_ns == before
 
 

@@ -73,7 +73,7 @@ BAD_SB3_CELLS = [
      "the runner sets it"),
     ('runner = "sb3"\nalgo = "DQN"\nenv = "BitFlippingEnv"\n', "no timesteps"),
     ('runner = "sb3"\nalgo = "DQN"\nenv = "BitFlippingEnv"\ntimesteps = 100\nvariants = ["per"]\n',
-     "variants must be a non-empty list drawn from ('her', 'oymb', 'oymb-real', 'oymb-her')"),
+     "variants must be a non-empty list drawn from ('her', 'oymb', 'oymb-real', 'oymb-her', 'oymb-capped')"),
     ('runner = "sb4"\ntask = "robo-easy"\n', "unknown runner 'sb4'"),
 ]
 
@@ -92,6 +92,27 @@ def test_a_bad_sb3_cell_is_exit_2_before_anything_starts(tmp_path):
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 2 and result.stderr.count("\n") == 1 and "is not a goal env" in result.stderr
     assert not out.exists()
+
+
+@pytest.mark.parametrize("change,named", [
+    ({"kernels": {"mode": "native"}},
+     "other float kernels (recorded native, this process pinned: import oymb"),
+    ({"code_fingerprint": "0000000000000000"}, "other training code;"),
+    ({"config": {"episodes": 1}}, "other settings;"),
+])
+def test_a_finished_job_of_another_identity_is_refused_naming_what_differs(tmp_path, change, named):
+    import json
+
+    from oymb.experiments.jobs import identity
+    from oymb.experiments.study import finished
+
+    config = TrainConfig("robo-easy", runs=1, episodes=2).resolve().for_variant("her")
+    meta = tmp_path / "runs-0000-0000.json"
+    meta.write_text(json.dumps({**identity(config), **change}))
+    with pytest.raises(StudyError) as caught:
+        finished(tmp_path / "runs-0000-0000.csv.gz", meta, config)
+    assert named in str(caught.value) and "use another --out" in str(caught.value)
+    assert "\n" not in str(caught.value)
 
 
 def test_a_study_without_sb3_cells_never_imports_stable_baselines3(tmp_path):
@@ -164,6 +185,27 @@ def test_a_hypothesis_naming_an_unknown_cell_or_variant_is_refused(tmp_path):
         study.write_text(base + f'[hypotheses.h]\nfamily = "f"\ntext = "t"\n{bad}\n')
         with pytest.raises(StudyError, match=message):
             load_study(study)
+
+
+def test_a_hypothesis_may_claim_non_inferiority_and_is_judged_so(tmp_path):
+    import pandas as pd
+
+    from oymb.analysis.confirm_report import hypothesis_table
+
+    base = '[cells.a]\ntask = "robo-easy"\n[hypotheses.h]\nfamily = "f"\ntext = "t"\ncells = ["a"]\n'
+    study = tmp_path / "study.toml"
+    study.write_text(base + 'compare = [["oymb", "her"]]\nclaim = "non-inferior"\n')
+    (h,) = load_hypotheses(study)
+    assert h.claim == "non-inferior"
+    runs = np.arange(12)
+    finals = {"her": 100 + 3 * (runs % 4), "oymb": 98 + 3 * (runs % 4)}  # 2% fewer: within the margin
+    frame = pd.DataFrame([{"variant": v, "run": r, "episode": 0, "cumulative_successes": float(finals[v][r])}
+                          for v in finals for r in runs])
+    (row,) = hypothesis_table({"a": frame}, [h]).itertuples()
+    assert (row.verdict, row.claim_verdict) == ("at least as well", "reproduced")
+    study.write_text(base + 'compare = [["oymb", "her"]]\nclaim = "better"\n')
+    with pytest.raises(StudyError, match="claim must be one of 'helps', 'non-inferior', got 'better'"):
+        load_hypotheses(study)
 
 
 def test_set_overrides_a_setting_in_every_cell_and_the_results_say_so(tmp_path):

@@ -14,10 +14,13 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from oymb.analysis.paper import HELPS
+from oymb.analysis.paper import AT_LEAST_AS_WELL, HELPS
 from oymb.analysis.report import comparison_row, judged
 from oymb.envs.tasks import make_goal_env
 from oymb.experiments.study import Cell, Hypothesis
+
+CLAIMED = {"helps": HELPS, "non-inferior": AT_LEAST_AS_WELL}
+"""The claim each hypothesis's ``claim`` (``oymb.experiments.study.CLAIMS``) is judged as."""
 
 
 def finals(frame: pd.DataFrame) -> pd.DataFrame:
@@ -28,7 +31,8 @@ def finals(frame: pd.DataFrame) -> pd.DataFrame:
 
 def hypothesis_table(cells: dict[str, pd.DataFrame], hypotheses: list[Hypothesis]) -> pd.DataFrame:
     """One row per hypothesis, cell and comparison: the ratio with its paired BCa interval, raw
-    and Holm-adjusted p (within the family), the probability of improvement and the verdict."""
+    and Holm-adjusted p (within the family), the probability of improvement and the verdict (and,
+    where a hypothesis claims non-inferiority, each comparison's claim and whether it holds)."""
     rows = []
     for h in hypotheses:
         for name in h.cells:
@@ -36,9 +40,12 @@ def hypothesis_table(cells: dict[str, pd.DataFrame], hypotheses: list[Hypothesis
             for variant, baseline in h.compare:
                 both = by[[variant, baseline]].dropna()
                 rows.append({"hypothesis": h.name, "cell": name, **comparison_row(
-                    both[variant].to_numpy(), both[baseline].to_numpy(), HELPS, variant, baseline,
-                    h.family)})
-    return judged(rows).drop(columns=["claim", "claim_verdict"])
+                    both[variant].to_numpy(), both[baseline].to_numpy(), CLAIMED[h.claim], variant,
+                    baseline, h.family)})
+    table = judged(rows)
+    if all(h.claim == "helps" for h in hypotheses):  # the verdict says it all
+        table = table.drop(columns=["claim", "claim_verdict"])
+    return table
 
 
 def make_env(cell: Cell):

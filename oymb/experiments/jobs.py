@@ -266,6 +266,28 @@ def same_job(meta: Path, config) -> bool | None:
         return False
 
 
+IDENTITY_WORDS = {"config": "settings", "code_fingerprint": "training code", "kernels": "float kernels"}
+"""How an error names each part of ``identity`` that differs."""
+
+
+def differences(meta: Path, config) -> str:
+    """What of ``identity(config)`` the JSON ``meta`` records otherwise, in words (the float
+    kernels with both settings, since a process that imported numpy or torch before ``oymb``
+    runs on unpinned ones); "" where it records this job."""
+    try:
+        saved = json.loads(Path(meta).read_text())
+    except (OSError, ValueError):
+        return "an unreadable record"
+    same = identity(config)
+    differing = [k for k in same if saved.get(k) != same[k]]
+    words = [IDENTITY_WORDS[k] for k in differing]
+    if "kernels" in differing:  # the last of identity's keys
+        recorded = (saved.get("kernels") or {}).get("mode", "unrecorded")
+        words[-1] += (f" (recorded {recorded}, this process {same['kernels']['mode']}: import oymb "
+                      "before numpy, pandas or torch)")
+    return ", ".join(words)
+
+
 @dataclass(frozen=True)
 class Job:
     arm: str

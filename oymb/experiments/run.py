@@ -26,7 +26,7 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from oymb.experiments.checkpoint import CheckpointError, Checkpoints
-from oymb.experiments.jobs import identity, peak_memory_mib, same_job
+from oymb.experiments.jobs import differences, identity, peak_memory_mib, same_job
 from oymb.experiments.lock import FolderLock, LockedError
 from oymb.experiments.provenance import git_commit, provenance
 from oymb.experiments.result_files import (
@@ -129,10 +129,10 @@ def finished_results(config: TrainConfig, out: Path, replace_stale: bool) -> pd.
             return None
     if not replace_stale:
         raise JobError(
-            f"{meta} holds results of a different config or code version; "
+            f"{meta} holds results of other {differences(meta, config)}; "
             "use another --out, remove those files or pass --replace-stale"
         )
-    say(f"{config.task}: {meta} holds results of a different config or code version: "
+    say(f"{config.task}: {meta} holds results of other {differences(meta, config)}: "
         "replacing them (--replace-stale)")
     return None
 

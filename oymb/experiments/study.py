@@ -33,7 +33,7 @@ from pathlib import Path
 import pandas as pd
 from tqdm.auto import tqdm
 
-from oymb.experiments.jobs import RUNNERS, Job, identity, run_job, runner_of, same_job
+from oymb.experiments.jobs import RUNNERS, Job, differences, identity, run_job, runner_of, same_job
 from oymb.experiments.lock import FolderLock
 from oymb.experiments.provenance import provenance
 from oymb.experiments.result_files import read_diagnostics, read_verified_csv, write_json, write_result
@@ -229,6 +229,13 @@ class Hypothesis:
     cells: tuple[str, ...]
     compare: tuple[tuple[str, str], ...]
     """(variant, baseline) pairs, each compared in every one of ``cells``."""
+    claim: str = "helps"
+    """What each comparison claims (``CLAIMS``): that the variant does better, or that it does at
+    least as well within the non-inferiority margin (``oymb.analysis.stats.MARGIN``)."""
+
+
+CLAIMS = ("helps", "non-inferior")
+"""The claims a hypothesis may make (its optional ``claim`` key; default "helps")."""
 
 
 def load_hypotheses(path: Path | str) -> list[Hypothesis]:
@@ -242,8 +249,12 @@ def hypotheses(path: Path, data: dict, cells: list[Cell]) -> list[Hypothesis]:
     found = []
     for name, spec in data.get("hypotheses", {}).items():
         where = f"{path}: hypothesis {name!r}"
-        if not isinstance(spec, dict) or set(spec) != {"family", "text", "cells", "compare"}:
-            raise StudyError(f"{where} must be a table of family, text, cells and compare")
+        if not isinstance(spec, dict) or not {"family", "text", "cells", "compare"} <= set(spec) <= {
+                "family", "text", "cells", "compare", "claim"}:
+            raise StudyError(f"{where} must be a table of family, text, cells and compare (and claim)")
+        claim = spec.get("claim", "helps")
+        if claim not in CLAIMS:
+            raise StudyError(f"{where}: claim must be one of {', '.join(map(repr, CLAIMS))}, got {claim!r}")
         for cell in spec["cells"]:
             if cell not in variants:
                 raise StudyError(f"{where}: unknown cell {cell!r}; expected one of {sorted(variants)}")
@@ -252,7 +263,7 @@ def hypotheses(path: Path, data: dict, cells: list[Cell]) -> list[Hypothesis]:
                     raise StudyError(f"{where}: compare {pair!r} must be [variant, baseline], both "
                                      f"variants of cell {cell!r} ({sorted(variants[cell])})")
         found.append(Hypothesis(name, str(spec["family"]), str(spec["text"]), tuple(spec["cells"]),
-                                tuple(tuple(pair) for pair in spec["compare"])))
+                                tuple(tuple(pair) for pair in spec["compare"]), claim))
     return found
 
 
@@ -281,7 +292,7 @@ def finished(csv: Path, meta: Path, config) -> bool:
     if same is None:
         return False
     if not same:
-        raise StudyError(f"{meta} holds results of another config or training code; use another --out")
+        raise StudyError(f"{meta} holds results of other {differences(meta, config)}; use another --out")
     read_verified_csv(csv, meta)
     return True
 
