@@ -83,7 +83,7 @@ def test_every_registered_comparison_is_judged_once_holm_within_its_family(verdi
 def test_the_rule_cost_and_leads_tables_agree_with_the_cells(cells, verdicts):
     rule = why_rule.rule_table(verdicts, load_study(STUDY), cells)
     assert_same_table(table("rule"), rule, "why_rule_rule")
-    assert_same_table(table("cost"), why.cost_table(STUDY, OUT, load_hypotheses(STUDY)), "why_rule_cost")
+    assert_same_table(table("cost"), why_rule.cost_by_cell(STUDY, OUT), "why_rule_cost")
     assert_same_table(table("leads"), why.leads(verdicts, tests=len(rule)), "why_rule_leads")
 
 

@@ -4,14 +4,17 @@ with the capped box beside HER and the paper's box, read from the study's judged
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 from scipy import stats
 
 from oymb.analysis.confirm_report import finals as run_finals
 from oymb.analysis.stats import CONFIDENCE, RESAMPLES
-from oymb.analysis.why import Cells, agent_and_task, cell_facts, last_evaluation
-from oymb.experiments.study import Cell
+from oymb.analysis.why import Cells, _arm_variant, agent_and_task, cell_facts, last_evaluation
+from oymb.experiments.study import Cell, cell_paths, load_study
 
 RULE, BOX, BASELINE = "oymb-capped", "oymb", "her"
 COMPARISONS = {"rule_vs_her": (RULE, BASELINE), "box_vs_her": (BOX, BASELINE), "rule_vs_box": (RULE, BOX)}
@@ -68,3 +71,21 @@ def rule_table(verdicts: pd.DataFrame, design: list[Cell], cells: Cells) -> pd.D
                     for v in (BOX, RULE)})
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def cost_by_cell(study_file: Path | str, out: Path | str) -> pd.DataFrame:
+    """Job-hours of each cell's arms, by variant, from its JSON (every cell trains its own arms:
+    the three families judge the same cells, so a cost per family would count each job once, in
+    the first), with a total row."""
+    rows = []
+    for cell in load_study(study_file):
+        jobs = json.loads(cell_paths(Path(out), cell)[1].read_text())["jobs"]
+        hours = {v: 0.0 for v in cell.config.variants}
+        for job in jobs:
+            hours[_arm_variant(job["arm"], cell.config.variants)] += job["wall_time_s"] / 3600
+        rows.append({"cell": cell.name, "runs": cell.config.runs, "jobs": len(jobs),
+                     **{f"{v}_job_hours": h for v, h in hours.items()}, "job_hours": sum(hours.values())})
+    table = pd.DataFrame(rows)
+    total = {"cell": "all", "runs": int(table.runs.sum()), "jobs": int(table.jobs.sum()),
+             **{c: float(table[c].sum()) for c in table.columns if c.endswith("job_hours")}}
+    return pd.concat([table, pd.DataFrame([total])], ignore_index=True)
