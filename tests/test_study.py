@@ -180,7 +180,7 @@ def test_the_confirmatory_study_is_registered_with_its_hypotheses():
 def test_a_hypothesis_naming_an_unknown_cell_or_variant_is_refused(tmp_path):
     base = '[cells.a]\ntask = "robo-easy"\n'
     for bad, message in [('cells = ["b"]\ncompare = [["oymb", "her"]]', "unknown cell 'b'"),
-                         ('cells = ["a"]\ncompare = [["per", "her"]]', "both variants of cell 'a'")]:
+                         ('cells = ["a"]\ncompare = [["per", "her"]]', "all variants of cell 'a'")]:
         study = tmp_path / "study.toml"
         study.write_text(base + f'[hypotheses.h]\nfamily = "f"\ntext = "t"\n{bad}\n')
         with pytest.raises(StudyError, match=message):
@@ -204,7 +204,88 @@ def test_a_hypothesis_may_claim_non_inferiority_and_is_judged_so(tmp_path):
     (row,) = hypothesis_table({"a": frame}, [h]).itertuples()
     assert (row.verdict, row.claim_verdict) == ("at least as well", "reproduced")
     study.write_text(base + 'compare = [["oymb", "her"]]\nclaim = "better"\n')
-    with pytest.raises(StudyError, match="claim must be one of 'helps', 'non-inferior', got 'better'"):
+    with pytest.raises(StudyError, match="claim must be one of 'helps', 'non-inferior', 'keeps-half', got 'better'"):
+        load_hypotheses(study)
+
+
+def _finals_frame(finals: dict) -> "pd.DataFrame":
+    import pandas as pd
+
+    return pd.DataFrame([{"variant": v, "run": r, "episode": 0, "cumulative_successes": float(x)}
+                         for v, runs in finals.items() for r, x in enumerate(runs)])
+
+
+def test_identical_arms_are_at_least_as_well_not_inconclusive(tmp_path):
+    """A rule that reduces to the baseline on a task gives the same runs: their ratio is 1 with
+    the interval [1, 1], and a non-inferiority claim holds."""
+    from oymb.analysis.confirm_report import hypothesis_table
+
+    study = tmp_path / "study.toml"
+    study.write_text('[cells.a]\ntask = "robo-easy"\n[hypotheses.h]\nfamily = "f"\ntext = "t"\n'
+                     'cells = ["a"]\ncompare = [["oymb", "her"]]\nclaim = "non-inferior"\n')
+    same = 20 + 7 * (np.arange(12) % 5)
+    (row,) = hypothesis_table({"a": _finals_frame({"her": same, "oymb": same})},
+                              load_hypotheses(study)).itertuples()
+    assert (row.ratio, row.ratio_ci_low, row.ratio_ci_high, row.p_value) == (1, 1, 1, 1)
+    assert (row.verdict, row.claim_verdict) == ("at least as well", "reproduced")
+
+
+def test_a_hypothesis_may_claim_half_of_the_boxs_gain(tmp_path):
+    """"keeps-half" judges the variant against the per-run midpoint of the box and the baseline:
+    three quarters of the gain kept is reproduced, a quarter is not."""
+    from oymb.analysis.confirm_report import hypothesis_table
+
+    base = ('[cells.a]\ntask = "robo-easy"\nvariants = ["her", "oymb", "oymb-capped"]\n'
+            '[hypotheses.h]\nfamily = "f"\ntext = "t"\ncells = ["a"]\nclaim = "keeps-half"\n')
+    study = tmp_path / "study.toml"
+    study.write_text(base + 'compare = [["oymb-capped", "oymb", "her"]]\n')
+    (h,) = load_hypotheses(study)
+    runs = np.arange(16)
+    her, box = 100 + 5 * (runs % 4), 200 + 5 * (runs % 3)
+    for kept, verdicts in [(0.75, ("helps", "reproduced")), (0.25, ("hurts", "not reproduced"))]:
+        frame = _finals_frame({"her": her, "oymb": box, "oymb-capped": her + kept * (box - her)})
+        (row,) = hypothesis_table({"a": frame}, [h]).itertuples()
+        assert row.baseline == "(oymb + her) / 2"
+        mean_her, mean_box = her.mean(), box.mean()
+        assert row.ratio == pytest.approx((mean_her + kept * (mean_box - mean_her)) / ((mean_box + mean_her) / 2))
+        assert (row.verdict, row.claim_verdict) == verdicts
+    study.write_text(base + 'compare = [["oymb-capped", "her"]]\n')
+    with pytest.raises(StudyError, match=r"compare \['oymb-capped', 'her'\] must be \[variant, box, baseline\]"):
+        load_hypotheses(study)
+
+
+def test_a_hypothesis_may_judge_steps_to_greedy_success_or_evaluation_success(tmp_path):
+    """Steps to the first greedy evaluation at 90% success are judged as speed (the baseline's
+    mean steps over the variant's; a run that never got there counts its budget); the last
+    evaluation's success rate is judged as it is."""
+    import pandas as pd
+
+    from oymb.analysis.confirm_report import hypothesis_table
+
+    base = '[cells.a]\ntask = "robo-easy"\n[hypotheses.h]\nfamily = "f"\ntext = "t"\ncells = ["a"]\n'
+    study = tmp_path / "study.toml"
+    rows = []
+    for run in range(12):
+        reach = {"her": 4000 if run else None, "oymb": 2000}  # HER's run 0 never gets there
+        for variant, at in reach.items():
+            rows.append({"variant": variant, "run": run, "phase": "train", "episode": 0, "timesteps": 6000,
+                         "cumulative_successes": 10.0, "eval_success": np.nan})
+            for step in range(1000, 6001, 1000):
+                rows.append({"variant": variant, "run": run, "phase": "eval", "episode": 0,
+                             "timesteps": step, "cumulative_successes": np.nan,
+                             "eval_success": 1.0 if at is not None and step >= at else 0.5 * (run % 2)})
+    frame = pd.DataFrame(rows)
+    study.write_text(base + 'compare = [["oymb", "her"]]\nmetric = "steps_to_eval_success"\n')
+    (row,) = hypothesis_table({"a": frame}, load_hypotheses(study)).itertuples()
+    assert (row.metric, row.baseline_final_mean, row.variant_final_mean) == (
+        "steps_to_eval_success", (11 * 4000 + 6000) / 12, 2000)
+    assert row.ratio == pytest.approx((11 * 4000 + 6000) / 12 / 2000) and row.verdict == "helps"
+    study.write_text(base + 'compare = [["oymb", "her"]]\nmetric = "eval_success"\n')
+    (row,) = hypothesis_table({"a": frame}, load_hypotheses(study)).itertuples()
+    assert (row.baseline_final_mean, row.variant_final_mean) == (11 / 12, 1.0)  # HER run 0 ends at 0
+    study.write_text(base + 'compare = [["oymb", "her"]]\nmetric = "successes"\n')
+    with pytest.raises(StudyError, match="metric must be one of 'final_successes', 'eval_success', "
+                                         "'steps_to_eval_success', got 'successes'"):
         load_hypotheses(study)
 
 

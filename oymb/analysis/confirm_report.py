@@ -2,11 +2,12 @@
 the hypotheses its file registered (``studies/confirm.toml``; docs/design.md, "Confirmatory
 study").
 
-Every comparison of a hypothesis is judged as a "helps" claim by the one decision rule
-(``oymb.analysis.stats.decide``), its p-values Holm-adjusted within the hypothesis's family. The
-metric is each run's final cumulative real-goal successes: for a Stable-Baselines3 cell, the
-successes within its step budget. The other tables (random play, per-goal successes, steps to a
-success rate) are read alongside and test nothing.
+Every comparison of a hypothesis is judged against its claim (a "helps" claim unless it says
+otherwise) by the one decision rule (``oymb.analysis.stats.decide``), its p-values Holm-adjusted
+within the hypothesis's family. The metric, unless a hypothesis names another, is each run's final
+cumulative real-goal successes: for a Stable-Baselines3 cell, the successes within its step
+budget. The other tables (random play, per-goal successes, steps to a success rate) are read
+alongside and test nothing.
 """
 
 from __future__ import annotations
@@ -14,12 +15,14 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from oymb.analysis.paper import AT_LEAST_AS_WELL, HELPS
+from oymb.analysis.paper import AT_LEAST_AS_WELL, HELPS, Claim
 from oymb.analysis.report import comparison_row, judged
 from oymb.envs.tasks import make_goal_env
-from oymb.experiments.study import Cell, Hypothesis
+from oymb.analysis.zoo_report import RATE
+from oymb.experiments.study import METRICS, Cell, Hypothesis
 
-CLAIMED = {"helps": HELPS, "non-inferior": AT_LEAST_AS_WELL}
+CLAIMED = {"helps": HELPS, "non-inferior": AT_LEAST_AS_WELL,
+           "keeps-half": Claim("keeps more than half of the gain", "helps")}
 """The claim each hypothesis's ``claim`` (``oymb.experiments.study.CLAIMS``) is judged as."""
 
 
@@ -29,22 +32,70 @@ def finals(frame: pd.DataFrame) -> pd.DataFrame:
     return last.pivot(index="run", columns="variant", values="cumulative_successes")
 
 
-def hypothesis_table(cells: dict[str, pd.DataFrame], hypotheses: list[Hypothesis]) -> pd.DataFrame:
+def evaluations(frame: pd.DataFrame, diagnostics: pd.DataFrame | None) -> pd.DataFrame:
+    """Every greedy evaluation of a cell, one row per variant, run and evaluation in order: a zoo
+    cell's rows of phase "eval", any other cell's diagnostics rows that evaluated."""
+    if "phase" in frame.columns:
+        found = frame[frame.phase == "eval"]
+    elif diagnostics is not None and "eval_success" in diagnostics.columns:
+        found = diagnostics[diagnostics.eval_success.notna()]
+    else:
+        raise ValueError("the cell has no greedy evaluations: its runs were trained with eval_every = 0")
+    clock = "timesteps" if "timesteps" in found.columns else "episode"
+    return found.sort_values(["variant", "run", clock], kind="stable")
+
+
+def run_values(frame: pd.DataFrame, diagnostics: pd.DataFrame | None, metric: str) -> pd.DataFrame:
+    """Each run's value of ``metric`` (``oymb.experiments.study.METRICS``): one row per run, a
+    column per variant."""
+    if metric == "final_successes":
+        return finals(frame[frame.phase == "train"] if "phase" in frame.columns else frame)
+    evaluated = evaluations(frame, diagnostics)
+    if metric == "eval_success":
+        last = evaluated.groupby(["variant", "run"]).tail(1)
+        return last.pivot(index="run", columns="variant", values="eval_success")
+    if metric != "steps_to_eval_success":
+        raise ValueError(f"unknown metric {metric!r}; expected one of {', '.join(METRICS)}")
+    budget = frame.groupby(["variant", "run"]).timesteps.max()
+    reached = evaluated[evaluated.eval_success >= RATE].groupby(["variant", "run"]).timesteps.first()
+    return reached.reindex(budget.index).fillna(budget).unstack("variant")
+
+
+def hypothesis_table(cells: dict[str, pd.DataFrame], hypotheses: list[Hypothesis],
+                     diagnostics: dict[str, pd.DataFrame | None] | None = None) -> pd.DataFrame:
     """One row per hypothesis, cell and comparison: the ratio with its paired BCa interval, raw
     and Holm-adjusted p (within the family), the probability of improvement and the verdict (and,
-    where a hypothesis claims non-inferiority, each comparison's claim and whether it holds)."""
+    where a hypothesis claims non-inferiority or half the gain, each comparison's claim and
+    whether it holds). A hypothesis judged by a greedy evaluation metric reads ``diagnostics``
+    (each cell's, by name; a zoo cell's evaluations are in its rows).
+
+    Steps to a success rate are judged as speed: the ratio is the baseline's mean steps over the
+    variant's, so above 1 is faster. "keeps-half" compares the variant with the midpoint of the
+    box and the baseline run by run, (box + baseline) / 2: above it is more than half of the box's
+    gain kept."""
     rows = []
     for h in hypotheses:
         for name in h.cells:
-            by = finals(cells[name])
-            for variant, baseline in h.compare:
-                both = by[[variant, baseline]].dropna()
-                rows.append({"hypothesis": h.name, "cell": name, **comparison_row(
-                    both[variant].to_numpy(), both[baseline].to_numpy(), CLAIMED[h.claim], variant,
-                    baseline, h.family)})
+            by = run_values(cells[name], (diagnostics or {}).get(name), h.metric)
+            for arms in h.compare:
+                both = by[list(arms)].dropna()
+                variant, baseline = both[arms[0]].to_numpy(float), both[arms[-1]].to_numpy(float)
+                label = arms[-1]
+                if h.claim == "keeps-half":
+                    baseline = (both[arms[1]].to_numpy(float) + baseline) / 2
+                    label = f"({arms[1]} + {arms[-1]}) / 2"
+                if h.metric == "steps_to_eval_success":
+                    row = comparison_row(baseline, variant, CLAIMED[h.claim], arms[0], label, h.family)
+                    row.update(baseline_final_mean=row["variant_final_mean"],
+                               variant_final_mean=row["baseline_final_mean"])
+                else:
+                    row = comparison_row(variant, baseline, CLAIMED[h.claim], arms[0], label, h.family)
+                rows.append({"hypothesis": h.name, "cell": name, "metric": h.metric, **row})
     table = judged(rows)
     if all(h.claim == "helps" for h in hypotheses):  # the verdict says it all
         table = table.drop(columns=["claim", "claim_verdict"])
+    if all(h.metric == "final_successes" for h in hypotheses):
+        table = table.drop(columns=["metric"])
     return table
 
 

@@ -95,7 +95,8 @@ def compare(variant, baseline, seed: int = 0) -> Comparison:
         (variant, baseline), _ratio, paired=True, method="BCa", seed=seed)
     if not (math.isfinite(low) and math.isfinite(high)):
         low = high = math.nan
-    if np.array_equal(variant, baseline):
+    if np.array_equal(variant, baseline):  # every resample's ratio is 1: the interval is that point
+        low = high = ratio
         p_value = 1.0
     else:
         p_value = float(stats.permutation_test((variant, baseline), _difference, permutation_type="samples",

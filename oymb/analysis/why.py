@@ -223,7 +223,8 @@ def why_table(cells: Cells, hypotheses: list[Hypothesis]) -> pd.DataFrame:
     paired effect d (``oymb.analysis.power.effect``) a next study's run count is planned from."""
     from oymb.analysis.power import effect
 
-    table = hypothesis_table({name: frame for name, (frame, _) in cells.items()}, hypotheses)
+    table = hypothesis_table({name: frame for name, (frame, _) in cells.items()}, hypotheses,
+                             {name: diagnostics for name, (_, diagnostics) in cells.items()})
     extra = []
     for row in table.itertuples():
         frame, diagnostics = cells[row.cell]

@@ -227,15 +227,24 @@ class Hypothesis:
     """The Holm family its p-values are adjusted in."""
     text: str
     cells: tuple[str, ...]
-    compare: tuple[tuple[str, str], ...]
-    """(variant, baseline) pairs, each compared in every one of ``cells``."""
+    compare: tuple[tuple[str, ...], ...]
+    """(variant, baseline) pairs, each compared in every one of ``cells``; for the claim
+    "keeps-half", (variant, box, baseline) triples."""
     claim: str = "helps"
-    """What each comparison claims (``CLAIMS``): that the variant does better, or that it does at
-    least as well within the non-inferiority margin (``oymb.analysis.stats.MARGIN``)."""
+    """What each comparison claims (``CLAIMS``): that the variant does better, that it does at
+    least as well within the non-inferiority margin (``oymb.analysis.stats.MARGIN``), or that it
+    keeps more than half of the box's gain over the baseline."""
+    metric: str = "final_successes"
+    """What each run is judged by (``METRICS``)."""
 
 
-CLAIMS = ("helps", "non-inferior")
+CLAIMS = ("helps", "non-inferior", "keeps-half")
 """The claims a hypothesis may make (its optional ``claim`` key; default "helps")."""
+METRICS = ("final_successes", "eval_success", "steps_to_eval_success")
+"""What a hypothesis may judge each run by (its optional ``metric`` key; docs/design.md, "Claims
+and verdicts"): its successes when training ends, its last greedy evaluation's success rate, or
+the environment steps until a greedy evaluation first succeeded at ``oymb.analysis.zoo_report.RATE``
+(fewer is better; a run that never did counts its whole budget)."""
 
 
 def load_hypotheses(path: Path | str) -> list[Hypothesis]:
@@ -250,20 +259,23 @@ def hypotheses(path: Path, data: dict, cells: list[Cell]) -> list[Hypothesis]:
     for name, spec in data.get("hypotheses", {}).items():
         where = f"{path}: hypothesis {name!r}"
         if not isinstance(spec, dict) or not {"family", "text", "cells", "compare"} <= set(spec) <= {
-                "family", "text", "cells", "compare", "claim"}:
-            raise StudyError(f"{where} must be a table of family, text, cells and compare (and claim)")
-        claim = spec.get("claim", "helps")
+                "family", "text", "cells", "compare", "claim", "metric"}:
+            raise StudyError(f"{where} must be a table of family, text, cells and compare (and claim, metric)")
+        claim, metric = spec.get("claim", "helps"), spec.get("metric", "final_successes")
         if claim not in CLAIMS:
             raise StudyError(f"{where}: claim must be one of {', '.join(map(repr, CLAIMS))}, got {claim!r}")
+        if metric not in METRICS:
+            raise StudyError(f"{where}: metric must be one of {', '.join(map(repr, METRICS))}, got {metric!r}")
+        shape, size = ("[variant, box, baseline]", 3) if claim == "keeps-half" else ("[variant, baseline]", 2)
         for cell in spec["cells"]:
             if cell not in variants:
                 raise StudyError(f"{where}: unknown cell {cell!r}; expected one of {sorted(variants)}")
             for pair in spec["compare"]:
-                if not (isinstance(pair, list) and len(pair) == 2 and set(pair) <= variants[cell]):
-                    raise StudyError(f"{where}: compare {pair!r} must be [variant, baseline], both "
+                if not (isinstance(pair, list) and len(pair) == size and set(pair) <= variants[cell]):
+                    raise StudyError(f"{where}: compare {pair!r} must be {shape}, all "
                                      f"variants of cell {cell!r} ({sorted(variants[cell])})")
         found.append(Hypothesis(name, str(spec["family"]), str(spec["text"]), tuple(spec["cells"]),
-                                tuple(tuple(pair) for pair in spec["compare"]), claim))
+                                tuple(tuple(pair) for pair in spec["compare"]), claim, metric))
     return found
 
 
