@@ -74,16 +74,18 @@ def rule_table(verdicts: pd.DataFrame, design: list[Cell], cells: Cells) -> pd.D
 
 
 def cost_by_cell(study_file: Path | str, out: Path | str) -> pd.DataFrame:
-    """Job-hours of each cell's arms, by variant, from its JSON (every cell trains its own arms:
-    the three families judge the same cells, so a cost per family would count each job once, in
-    the first), with a total row."""
-    rows = []
+    """Job-hours of each cell's arms, by variant, from its JSON, with a total row. A study's
+    families may judge the same cells, so the cost is counted per cell, not per family; a job two
+    cells share (an arm with the same settings) counts in the first that lists it."""
+    rows, seen = [], set()
     for cell in load_study(study_file):
         jobs = json.loads(cell_paths(Path(out), cell)[1].read_text())["jobs"]
+        fresh = [job for job in jobs if (job["arm"], job["job"]) not in seen]
+        seen.update((job["arm"], job["job"]) for job in jobs)
         hours = {v: 0.0 for v in cell.config.variants}
-        for job in jobs:
+        for job in fresh:
             hours[_arm_variant(job["arm"], cell.config.variants)] += job["wall_time_s"] / 3600
-        rows.append({"cell": cell.name, "runs": cell.config.runs, "jobs": len(jobs),
+        rows.append({"cell": cell.name, "runs": cell.config.runs, "jobs": len(fresh),
                      **{f"{v}_job_hours": h for v, h in hours.items()}, "job_hours": sum(hours.values())})
     table = pd.DataFrame(rows)
     total = {"cell": "all", "runs": int(table.runs.sum()), "jobs": int(table.jobs.sum()),

@@ -145,7 +145,8 @@ def grid_cells(path: Path, grids: dict, taken: set[str], defaults: dict | None =
     last part; a value that is a table (``env_kwargs = [{ n_bits = 8, max_steps = 8 }, ...]``)
     sets several entries together, each named by its own key. Once expanded a grid's cells are
     ordinary cells. A grid's settings start from ``defaults`` (the file's ``[defaults]``), so a
-    dotted KEY sets one entry of a table the defaults hold."""
+    dotted KEY sets one entry of a table the defaults hold. ``exclude = [{ FIELD = value, ... }]``
+    drops each combination whose name fields (``{KEY}``) all match one of its tables."""
     if not isinstance(grids, dict):
         raise StudyError(f"{path}: grids must be [grids.NAME] tables")
     found: dict[str, dict] = {}
@@ -155,6 +156,11 @@ def grid_cells(path: Path, grids: dict, taken: set[str], defaults: dict | None =
             raise StudyError(f"{where} must be a table of settings")
         shared = dict(grid)
         template, product = shared.pop("name", None), shared.pop("product", None)
+        exclude = shared.pop("exclude", [])
+        if not (isinstance(exclude, list) and all(isinstance(e, dict) and e for e in exclude)):
+            raise StudyError(f"{where}: exclude must be a list of tables of name fields, e.g. "
+                             f"[{{ her_strategy = \"final\" }}], got {exclude!r}")
+        excluded = [False] * len(exclude)
         if not isinstance(template, str):
             raise StudyError(f"{where}: needs name = a cell-name template, e.g. "
                              f"\"{grid_name}-{{her_strategy}}\"")
@@ -178,6 +184,10 @@ def grid_cells(path: Path, grids: dict, taken: set[str], defaults: dict | None =
                 else:
                     target[leaf] = value
                     fields[leaf] = value
+            matched = [all(k in fields and fields[k] == v for k, v in e.items()) for e in exclude]
+            if any(matched):
+                excluded = [a or b for a, b in zip(excluded, matched)]
+                continue
             try:
                 name = template.format(**fields)
             except (KeyError, IndexError, ValueError) as e:
@@ -186,6 +196,9 @@ def grid_cells(path: Path, grids: dict, taken: set[str], defaults: dict | None =
             if name in found or name in taken:
                 raise StudyError(f"{where}: cell {name!r} is named twice")
             found[name] = spec
+        if not all(excluded):
+            unmatched = [e for e, hit in zip(exclude, excluded) if not hit]
+            raise StudyError(f"{where}: exclude {unmatched[0]!r} matches no combination of the product")
     return found
 
 
