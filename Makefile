@@ -35,7 +35,7 @@ SB3_SOURCES := oymb/integrations/sb3.py oymb/integrations/sb3_pools.py oymb/core
 	oymb/core/checks.py oymb/core/box.py oymb/core/registry.py oymb/experiments/sb3_runner.py oymb/kernels.py \
 	oymb/envs/tasks.py oymb/envs/bitflip.py oymb/envs/goal_envs.py oymb/envs/robo.py
 
-.PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo why-pilot why why-rule zoo-maze-pilot bench clean-smoke
+.PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo why-pilot why why-rule confirm-2 zoo-maze-pilot bench clean-smoke
 .DELETE_ON_ERROR:
 
 # torch through pip, which reads this machine's pip settings (here a CPU build on disk, where uv
@@ -215,6 +215,21 @@ $(eval $(call job,data,why_pilot,notebooks/why_pilot.ipynb,studies/why-pilot.tom
 why: | $(STAMP)
 	$(PY) -m oymb study studies/why.toml --out data/why $(STUDY_ARGS)
 	$(MAKE) data/notebooks/why.ipynb
+
+# the second confirmatory study (docs/design.md, "Second confirmatory study"), registered before any
+# of its jobs ran; its run counts and cost from python -m oymb.analysis.confirm2
+confirm-2: | $(STAMP)
+	$(PY) -m oymb study studies/confirm-2.toml --out data/confirm-2 $(STUDY_ARGS)
+	$(MAKE) data/notebooks/confirm_2.ipynb
+
+CONFIRM_2_WRITES := figures/confirm_2_forest.png \
+	$(foreach t,verdicts outcomes plan cost,tables/confirm_2_$(t).csv tables/confirm_2_$(t).md)
+CONFIRM_2_READS := $(foreach s,confirm why why-rule zoo confirm-2,$(sort $(wildcard data/$(s)/*/*.csv.gz data/$(s)/*/*.json)))
+$(eval $(call job,data,confirm_2,notebooks/confirm_2.ipynb,studies/confirm-2.toml studies/confirm.toml \
+	studies/why.toml studies/why-rule.toml studies/zoo.toml $(call code_file,confirm-2,--study studies/confirm-2.toml) \
+	oymb/analysis/confirm2.py oymb/analysis/why_rule.py oymb/analysis/why.py oymb/analysis/confirm_report.py \
+	oymb/analysis/zoo_report.py oymb/analysis/power.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
+	$(CONFIRM_2_READS),$(CONFIRM_2_WRITES),-p root data -p study studies/confirm-2.toml -p out data/confirm-2))
 
 # exploratory: a rule for lambda (studies/why-rule.toml; docs/design.md, "A rule for lambda")
 why-rule: | $(STAMP)

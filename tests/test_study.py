@@ -177,6 +177,34 @@ def test_the_confirmatory_study_is_registered_with_its_hypotheses():
     assert {c for h in found.values() for c in h.cells} == set(cells)  # every cell is tested
 
 
+def test_the_second_confirmatory_study_is_registered_with_its_hypotheses_and_plan():
+    """Fresh seeds no other study's runs touch; every cell tested and planned from an earlier
+    cell (oymb.analysis.confirm2); the rule judged for harm on every lockstep task and BitFlipping
+    cell of the first (FetchReach at the zoo's entry, by its own hypothesis)."""
+    from oymb.analysis.confirm2 import PLANNED
+
+    path = ROOT / "studies" / "confirm-2.toml"
+    cells = {cell.name: cell for cell in load_study(path)}
+    assert {cell.config.seed for cell in cells.values()} == {70000}
+    used = range(70000, 70000 + max(cell.config.runs for cell in cells.values()))
+    for other in sorted(set((ROOT / "studies").glob("*.toml")) - {path}):
+        for cell in load_study(other):
+            first = cell.config.seed
+            assert not set(range(first, first + cell.config.runs)) & set(used), (other.name, cell.name)
+    found = {h.name: h for h in load_hypotheses(path)}
+    assert {c for h in found.values() for c in h.cells} == set(cells) == set(PLANNED)
+    no_harm = found["rule-no-harm"]
+    assert (no_harm.claim, no_harm.compare) == ("non-inferior", (("oymb-capped", "her"),))
+    first = {cell.config.task if cell.runner == "lockstep" else (cell.config.env, cell.config.env_kwargs["n_bits"],
+                                                                 cell.config.her_strategy)
+             for cell in load_study(ROOT / "studies" / "confirm.toml")
+             if cell.runner == "lockstep" or cell.config.env == "BitFlippingEnv"}
+    judged = {cells[c].config.task if cells[c].runner == "lockstep" else (
+        cells[c].config.env, cells[c].config.env_kwargs["n_bits"], cells[c].config.her_strategy)
+        for c in no_harm.cells}
+    assert judged == first - {("BitFlippingEnv", 18, "final")}  # HER never succeeded there: no ratio
+
+
 def test_a_hypothesis_naming_an_unknown_cell_or_variant_is_refused(tmp_path):
     base = '[cells.a]\ntask = "robo-easy"\n'
     for bad, message in [('cells = ["b"]\ncompare = [["oymb", "her"]]', "unknown cell 'b'"),
