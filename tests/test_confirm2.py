@@ -3,12 +3,11 @@
 import numpy as np
 import pandas as pd
 import pytest
+from study_helpers import ROOT
 
 from oymb.analysis import confirm2
 from oymb.analysis.power import power, runs_for
 from oymb.experiments.study import load_hypotheses
-
-from study_helpers import ROOT
 
 
 def test_every_hypothesis_has_its_prediction():
@@ -48,11 +47,12 @@ def test_the_plan_powers_a_one_sided_claim_only_in_its_direction():
 def test_the_metric_a_comparison_is_planned_by_turns_steps_into_speed():
     values = pd.DataFrame({"her": [5000.0, 6000.0], "oymb": [4000.0, 5000.0]})
     arms = ("oymb", "oymb", "her")
-    assert list(confirm2.differences(values, "helps", "steps_to_eval_success", arms, "oymb", "her")) == [1000, 1000]
+    speed = confirm2.differences(values, "helps", "steps_to_eval_success", arms, "oymb", "her")
+    assert list(speed) == [1000, 1000]
     assert list(confirm2.differences(values, "non-inferior", "final_successes", arms, "oymb", "her")) == [
         pytest.approx(4000 - 0.9 * 5000), pytest.approx(5000 - 0.9 * 6000)]
-    assert list(confirm2.differences(values, "keeps-half", "final_successes", arms, "oymb-capped", "her")) == [
-        pytest.approx(4000 - 4500), pytest.approx(5000 - 5500)]
+    half = confirm2.differences(values, "keeps-half", "final_successes", arms, "oymb-capped", "her")
+    assert list(half) == [pytest.approx(4000 - 4500), pytest.approx(5000 - 5500)]
 
 
 def test_the_plan_reads_every_comparison_from_committed_cells_and_fits_the_budget():

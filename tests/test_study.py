@@ -195,13 +195,14 @@ def test_the_second_confirmatory_study_is_registered_with_its_hypotheses_and_pla
     assert {c for h in found.values() for c in h.cells} == set(cells) == set(PLANNED)
     no_harm = found["rule-no-harm"]
     assert (no_harm.claim, no_harm.compare) == ("non-inferior", (("oymb-capped", "her"),))
-    first = {cell.config.task if cell.runner == "lockstep" else (cell.config.env, cell.config.env_kwargs["n_bits"],
-                                                                 cell.config.her_strategy)
-             for cell in load_study(ROOT / "studies" / "confirm.toml")
+    def setting(cell):
+        config = cell.config
+        return config.task if cell.runner == "lockstep" else (
+            config.env, config.env_kwargs["n_bits"], config.her_strategy)
+
+    first = {setting(cell) for cell in load_study(ROOT / "studies" / "confirm.toml")
              if cell.runner == "lockstep" or cell.config.env == "BitFlippingEnv"}
-    judged = {cells[c].config.task if cells[c].runner == "lockstep" else (
-        cells[c].config.env, cells[c].config.env_kwargs["n_bits"], cells[c].config.her_strategy)
-        for c in no_harm.cells}
+    judged = {setting(cells[c]) for c in no_harm.cells}
     assert judged == first - {("BitFlippingEnv", 18, "final")}  # HER never succeeded there: no ratio
 
 
@@ -232,11 +233,12 @@ def test_a_hypothesis_may_claim_non_inferiority_and_is_judged_so(tmp_path):
     (row,) = hypothesis_table({"a": frame}, [h]).itertuples()
     assert (row.verdict, row.claim_verdict) == ("at least as well", "reproduced")
     study.write_text(base + 'compare = [["oymb", "her"]]\nclaim = "better"\n')
-    with pytest.raises(StudyError, match="claim must be one of 'helps', 'non-inferior', 'keeps-half', got 'better'"):
+    with pytest.raises(StudyError,
+                       match="claim must be one of 'helps', 'non-inferior', 'keeps-half', got 'better'"):
         load_hypotheses(study)
 
 
-def _finals_frame(finals: dict) -> "pd.DataFrame":
+def _finals_frame(finals: dict):
     import pandas as pd
 
     return pd.DataFrame([{"variant": v, "run": r, "episode": 0, "cumulative_successes": float(x)}
@@ -275,10 +277,12 @@ def test_a_hypothesis_may_claim_half_of_the_boxs_gain(tmp_path):
         (row,) = hypothesis_table({"a": frame}, [h]).itertuples()
         assert row.baseline == "(oymb + her) / 2"
         mean_her, mean_box = her.mean(), box.mean()
-        assert row.ratio == pytest.approx((mean_her + kept * (mean_box - mean_her)) / ((mean_box + mean_her) / 2))
+        midpoint = (mean_box + mean_her) / 2
+        assert row.ratio == pytest.approx((mean_her + kept * (mean_box - mean_her)) / midpoint)
         assert (row.verdict, row.claim_verdict) == verdicts
     study.write_text(base + 'compare = [["oymb-capped", "her"]]\n')
-    with pytest.raises(StudyError, match=r"compare \['oymb-capped', 'her'\] must be \[variant, box, baseline\]"):
+    with pytest.raises(StudyError,
+                       match=r"compare \['oymb-capped', 'her'\] must be \[variant, box, baseline\]"):
         load_hypotheses(study)
 
 

@@ -67,7 +67,8 @@ def test_a_dotted_key_sets_one_entry_of_a_table_setting(tmp_path):
 
 
 def test_exclude_drops_the_combinations_it_names(tmp_path):
-    text = DIFFICULTY.replace('seed = 10000\n', 'seed = 10000\nexclude = [{ n_bits = 18, her_strategy = "final" }]\n')
+    text = DIFFICULTY.replace('seed = 10000\n',
+                              'seed = 10000\nexclude = [{ n_bits = 18, her_strategy = "final" }]\n')
     names = [c.name for c in load_study(study_file(tmp_path, text))]
     assert len(names) == 9 and "N-bitflip-18-final" not in names and "N-bitflip-18-future" in names
 
@@ -135,9 +136,11 @@ BAD_GRIDS = [
      "lam must lie in [0, 1], got 2.0"),
     ('[grids.g]\nname = "g-{n}"\ntask = "robo-easy"\n[grids.g.product]\n"task.n" = [1]\n',
      "product key 'task.n': 'task' is not a table"),
-    ('[grids.g]\nname = "g-{lam}"\ntask = "robo-easy"\nexclude = [{ lam = 0.3 }]\n[grids.g.product]\nlam = [0.1]\n',
+    ('[grids.g]\nname = "g-{lam}"\ntask = "robo-easy"\nexclude = [{ lam = 0.3 }]\n'
+     '[grids.g.product]\nlam = [0.1]\n',
      "exclude {'lam': 0.3} matches no combination of the product"),
-    ('[grids.g]\nname = "g-{lam}"\ntask = "robo-easy"\nexclude = { lam = 0.1 }\n[grids.g.product]\nlam = [0.1]\n',
+    ('[grids.g]\nname = "g-{lam}"\ntask = "robo-easy"\nexclude = { lam = 0.1 }\n'
+     '[grids.g.product]\nlam = [0.1]\n',
      "exclude must be a list of tables of name fields"),
 ]
 

@@ -1,11 +1,12 @@
 """The second confirmatory study (``studies/confirm-2.toml``; docs/design.md, "Second confirmatory
 study"): how it got its run counts and what became of each lead.
 
-Its plan (``plan_table``, ``cost_table``): each of its comparisons beside the earlier cell it was planned from, that cell's standardised
-effect for the comparison's claim, the power at the runs the file gives it and the runs 80% would
-need, by the paired t-test (``oymb.analysis.power``): at Holm's first step in its family (alpha
-0.05 / the family's tests), but for a claim of non-inferiority, which the decision rule grants on
-the 95% interval's lower bound alone (alpha 0.05). ``python -m oymb.analysis.confirm2`` prints both tables.
+Its plan (``plan_table``, ``cost_table``): each of its comparisons beside the earlier cell it was
+planned from, that cell's standardised effect for the comparison's claim, the power at the runs the
+file gives it and the runs 80% would need, by the paired t-test (``oymb.analysis.power``): at Holm's
+first step in its family (alpha 0.05 / the family's tests), but for a claim of non-inferiority,
+which the decision rule grants on the 95% interval's lower bound alone (alpha 0.05).
+``python -m oymb.analysis.confirm2`` prints both tables.
 
 The effect is the mean over the standard deviation of each earlier pair's difference for the
 claim: variant - baseline ("helps", "hurts"), variant - 0.9 x baseline ("non-inferior": the ratio's
@@ -60,7 +61,8 @@ PLANNED: dict[str, Source] = {
        for n in (8, 10, 18) for s in ("final", "future") if (n, s) != (18, "final")},
     **{f"K-{t}": Source("why-rule", f"C-{t}", ("oymb-capped", "oymb", "her"))
        for t in ("mountaincar", "robo-medium", "robo-hard", "robo-multi", "lunarlander-gentle")},
-    "K-fetchreach-tqc": Source("zoo", "X-fetchreach-tqc-oymb", ("oymb", "oymb", "her"), proxy=True, scale=0.5),
+    "K-fetchreach-tqc": Source("zoo", "X-fetchreach-tqc-oymb", ("oymb", "oymb", "her"), proxy=True,
+                               scale=0.5),
     # the why-study's leads, and its prediction on a setting it did not run
     "L-robo-medium": Source("why", "X-lockstep-robo", ("oymb", "oymb", "her")),
     **{f"L-mountaincar-{part}": Source("why", "M-mountaincar", ("oymb", "oymb", "her"))

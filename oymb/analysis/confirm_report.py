@@ -17,8 +17,8 @@ import pandas as pd
 
 from oymb.analysis.paper import AT_LEAST_AS_WELL, HELPS, Claim
 from oymb.analysis.report import comparison_row, judged
-from oymb.envs.tasks import make_goal_env
 from oymb.analysis.zoo_report import RATE
+from oymb.envs.tasks import make_goal_env
 from oymb.experiments.study import METRICS, Cell, Hypothesis
 
 CLAIMED = {"helps": HELPS, "non-inferior": AT_LEAST_AS_WELL,

@@ -273,12 +273,14 @@ def hypotheses(path: Path, data: dict, cells: list[Cell]) -> list[Hypothesis]:
         where = f"{path}: hypothesis {name!r}"
         if not isinstance(spec, dict) or not {"family", "text", "cells", "compare"} <= set(spec) <= {
                 "family", "text", "cells", "compare", "claim", "metric"}:
-            raise StudyError(f"{where} must be a table of family, text, cells and compare (and claim, metric)")
+            raise StudyError(f"{where} must be a table of family, text, cells and compare "
+                             "(and claim, metric)")
         claim, metric = spec.get("claim", "helps"), spec.get("metric", "final_successes")
         if claim not in CLAIMS:
             raise StudyError(f"{where}: claim must be one of {', '.join(map(repr, CLAIMS))}, got {claim!r}")
         if metric not in METRICS:
-            raise StudyError(f"{where}: metric must be one of {', '.join(map(repr, METRICS))}, got {metric!r}")
+            raise StudyError(f"{where}: metric must be one of {', '.join(map(repr, METRICS))}, "
+                             f"got {metric!r}")
         shape, size = ("[variant, box, baseline]", 3) if claim == "keeps-half" else ("[variant, baseline]", 2)
         for cell in spec["cells"]:
             if cell not in variants:
