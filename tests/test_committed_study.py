@@ -71,5 +71,7 @@ def test_the_committed_data_stays_small():
 
     size = sum(p.stat().st_size for p in DATA.rglob("*") if committed(p))
     # about 30 MiB of results and notebooks, and since every job writes its diagnostics beside its
-    # results (docs/design.md, "Instruments") about 20 MiB of those, LunarLander's the most
-    assert size < 64 * 2**20
+    # results (docs/design.md, "Instruments") about 20 MiB of those, LunarLander's the most; each
+    # study since adds 5 to 12 MiB (the rule study 5.3, the why-study 12), and the second
+    # confirmatory study, 276 jobs, about 9 more: a clone of the data stays under 96 MiB
+    assert size < 96 * 2**20

@@ -31,7 +31,9 @@ def test_no_file_points_outside_the_repository():
 def test_every_design_notes_reference_lands_on_a_section():
     sections, seen = design_sections(), 0
     for path in tracked_text_files():
-        text = " ".join(path.read_text(errors="replace").split())  # references may wrap lines
+        # references may wrap lines, inside comments too ("# " opens each line of a TOML comment)
+        lines = (re.sub(r"^\s*#+\s?", "", line) for line in path.read_text(errors="replace").splitlines())
+        text = " ".join(" ".join(lines).split())
         text = text.replace('\\"', '"')  # inside notebooks' JSON strings
         for match in REFERENCE.finditer(text):
             for name in filter(None, match.groups()):
