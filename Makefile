@@ -217,9 +217,11 @@ why: | $(STAMP)
 	$(MAKE) data/notebooks/why.ipynb
 
 # the second confirmatory study (docs/design.md, "Second confirmatory study"), registered before any
-# of its jobs ran; its run counts and cost from python -m oymb.analysis.confirm2
+# of its jobs ran (run counts and cost from python -m oymb.analysis.confirm2): its record
+# data/confirm-2, made once at the study file's commit and never retrained (--record, as for
+# confirm), then its notebook
 confirm-2: | $(STAMP)
-	$(PY) -m oymb study studies/confirm-2.toml --out data/confirm-2 $(STUDY_ARGS)
+	$(PY) -m oymb study studies/confirm-2.toml --out data/confirm-2 --record
 	$(MAKE) data/notebooks/confirm_2.ipynb
 
 CONFIRM_2_WRITES := figures/confirm_2_forest.png \
