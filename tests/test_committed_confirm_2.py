@@ -9,7 +9,14 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-from committed_helpers import DATA, ROOT, assert_fixed_before_its_data, assert_report_shows, assert_same_table, git
+from committed_helpers import (
+    DATA,
+    ROOT,
+    assert_fixed_before_its_data,
+    assert_report_shows,
+    assert_same_table,
+    git,
+)
 
 from oymb.analysis import confirm2, why, why_rule
 from oymb.analysis.confirm_report import finals, hypothesis_table
