@@ -72,8 +72,7 @@ def test_the_study_file_and_its_design_section_precede_every_data_commit_and_nev
     assert_fixed_before_its_data("studies/confirm-2.toml", "confirm-2", also=tuple(ran))
     fixed = git("log", "--diff-filter=A", "--format=%H", "--", "studies/confirm-2.toml")
     design = git("show", f"{fixed}:docs/design.md")
-    section = design[design.index("## Second confirmatory study"):]
-    section = section[:section.find("\n## ", 1)] if "\n## " in section[1:] else section
+    section = design[design.index("## Second confirmatory study"):].split("\n## ", 1)[0]
     assert section in (ROOT / "docs" / "design.md").read_text()  # the section as registered, unchanged
 
 
