@@ -13,6 +13,11 @@ ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "data"
 
 
+def committed_table(prefix: str, stem: str) -> pd.DataFrame:
+    """data/tables/<prefix>_<stem>.csv, as the notebooks wrote it."""
+    return pd.read_csv(DATA / "tables" / f"{prefix}_{stem}.csv")
+
+
 def assert_same_table(committed: pd.DataFrame, recomputed: pd.DataFrame, name: str) -> None:
     """Same columns and rows; numbers to the 10 significant digits the CSVs keep, the rest exactly."""
     assert list(committed.columns) == list(recomputed.columns), name

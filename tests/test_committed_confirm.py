@@ -5,11 +5,19 @@ decision rule by hand."""
 
 import hashlib
 import json
+from functools import partial
 
 import numpy as np
 import pandas as pd
 import pytest
-from committed_helpers import DATA, ROOT, assert_fixed_before_its_data, assert_report_shows, assert_same_table
+from committed_helpers import (
+    DATA,
+    ROOT,
+    assert_fixed_before_its_data,
+    assert_report_shows,
+    assert_same_table,
+    committed_table,
+)
 from scipy import stats
 
 from oymb.analysis import aggregates, confirm_report
@@ -33,8 +41,8 @@ def verdicts():
     return pd.read_csv(DATA / "tables" / "confirm_verdicts.csv")
 
 
-def table(stem: str) -> pd.DataFrame:
-    return pd.read_csv(DATA / "tables" / f"confirm_{stem}.csv")
+table = partial(committed_table, "confirm")
+"""data/tables/confirm_<stem>.csv"""
 
 
 def test_every_cell_is_committed_at_its_runs_and_seeds_from_one_clean_commit_and_the_file():

@@ -5,9 +5,9 @@ the report shows recomputed from the cells, the Holm adjustment and the decision
 
 import hashlib
 import json
+from functools import partial
 
 import numpy as np
-import pandas as pd
 import pytest
 from committed_helpers import (
     DATA,
@@ -15,6 +15,7 @@ from committed_helpers import (
     assert_fixed_before_its_data,
     assert_report_shows,
     assert_same_table,
+    committed_table,
     git,
 )
 
@@ -27,8 +28,8 @@ STUDY = ROOT / "studies" / "confirm-2.toml"
 OUT = DATA / "confirm-2"
 
 
-def table(stem: str) -> pd.DataFrame:
-    return pd.read_csv(DATA / "tables" / f"confirm_2_{stem}.csv")
+table = partial(committed_table, "confirm_2")
+"""data/tables/confirm_2_<stem>.csv"""
 
 
 @pytest.fixture(scope="module")

@@ -4,11 +4,18 @@ greedy evaluation, every table the report shows recomputed from the cells, and i
 
 import hashlib
 import json
+from functools import partial
 
 import numpy as np
-import pandas as pd
 import pytest
-from committed_helpers import DATA, ROOT, assert_fixed_before_its_data, assert_report_shows, assert_same_table
+from committed_helpers import (
+    DATA,
+    ROOT,
+    assert_fixed_before_its_data,
+    assert_report_shows,
+    assert_same_table,
+    committed_table,
+)
 
 from oymb.analysis import why
 from oymb.analysis.stats import ALPHA, holm
@@ -19,8 +26,8 @@ SHOWN = ("crossing", "settings", "mountaincar", "ordering", "ordering_by_runner"
 
 
 
-def table(stem: str) -> pd.DataFrame:
-    return pd.read_csv(DATA / "tables" / f"why_{stem}.csv")
+table = partial(committed_table, "why")
+"""data/tables/why_<stem>.csv"""
 
 
 @pytest.fixture(scope="module")

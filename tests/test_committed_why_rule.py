@@ -5,11 +5,18 @@ figure shown."""
 
 import hashlib
 import json
+from functools import partial
 
 import numpy as np
-import pandas as pd
 import pytest
-from committed_helpers import DATA, ROOT, assert_fixed_before_its_data, assert_report_shows, assert_same_table
+from committed_helpers import (
+    DATA,
+    ROOT,
+    assert_fixed_before_its_data,
+    assert_report_shows,
+    assert_same_table,
+    committed_table,
+)
 
 from oymb.analysis import why, why_rule
 from oymb.analysis.stats import ALPHA, holm
@@ -20,8 +27,8 @@ OUT = DATA / "why-rule"
 SHOWN = ("rule", "cost", "leads")
 
 
-def table(stem: str) -> pd.DataFrame:
-    return pd.read_csv(DATA / "tables" / f"why_rule_{stem}.csv")
+table = partial(committed_table, "why_rule")
+"""data/tables/why_rule_<stem>.csv"""
 
 
 @pytest.fixture(scope="module")
