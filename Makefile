@@ -35,7 +35,7 @@ SB3_SOURCES := oymb/integrations/sb3.py oymb/integrations/sb3_pools.py oymb/core
 	oymb/core/checks.py oymb/core/box.py oymb/core/registry.py oymb/experiments/sb3_runner.py oymb/kernels.py \
 	oymb/envs/tasks.py oymb/envs/bitflip.py oymb/envs/goal_envs.py oymb/envs/robo.py
 
-.PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo why-pilot why why-rule confirm-2 zoo-maze-pilot zoo-compare bench clean-smoke
+.PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo why-pilot why why-rule confirm-2 zoo-maze-pilot zoo-task-pilot zoo-compare bench clean-smoke
 .DELETE_ON_ERROR:
 
 # torch through pip, which reads this machine's pip settings (here a CPU build on disk, where uv
@@ -266,6 +266,11 @@ zoo-maze-pilot: | $(STAMP)
 	$(PY) -m oymb study studies/zoo-maze-pilot.toml --out data/zoo-maze-pilot $(STUDY_ARGS)
 	$(MAKE) data/notebooks/zoo_maze_pilot.ipynb
 
+# exploratory: two more candidates for the zoo's second task (studies/zoo-task-pilot.toml)
+zoo-task-pilot: | $(STAMP)
+	$(PY) -m oymb study studies/zoo-task-pilot.toml --out data/zoo-task-pilot $(STUDY_ARGS)
+	$(MAKE) data/notebooks/zoo_task_pilot.ipynb
+
 ZOO_WRITES := figures/zoo_evaluations.png $(foreach t,runs summary comparison time,tables/zoo_$(t).csv tables/zoo_$(t).md)
 $(eval $(call job,data,zoo,notebooks/zoo.ipynb,studies/zoo.toml $(call code_file,zoo,--study studies/zoo.toml) \
 	oymb/analysis/zoo_report.py \
@@ -292,6 +297,14 @@ $(eval $(call job,data,zoo_maze_pilot,notebooks/zoo.ipynb,studies/zoo-maze-pilot
 	$(sort $(wildcard data/zoo-maze-pilot/*/*.csv.gz data/zoo-maze-pilot/*/*.json)),\
 	figures/zoo_maze_pilot_evaluations.png $(foreach t,runs summary time,tables/zoo_maze_pilot_$(t).csv tables/zoo_maze_pilot_$(t).md),\
 	-p root data -p study studies/zoo-maze-pilot.toml -p out data/zoo-maze-pilot -p prefix zoo_maze_pilot))
+
+# the task pilot's notebook, as the maze pilot's
+$(eval $(call job,data,zoo_task_pilot,notebooks/zoo.ipynb,studies/zoo-task-pilot.toml \
+	$(call code_file,zoo-task-pilot,--study studies/zoo-task-pilot.toml) oymb/analysis/zoo_report.py \
+	oymb/analysis/study_report.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
+	$(sort $(wildcard data/zoo-task-pilot/*/*.csv.gz data/zoo-task-pilot/*/*.json)),\
+	figures/zoo_task_pilot_evaluations.png $(foreach t,runs summary time,tables/zoo_task_pilot_$(t).csv tables/zoo_task_pilot_$(t).md),\
+	-p root data -p study studies/zoo-task-pilot.toml -p out data/zoo-task-pilot -p prefix zoo_task_pilot))
 
 # the study's notebook is a job like the others: it reruns only when a cell, the study file or
 # the analysis code changed (a fresh clone renders nothing)
