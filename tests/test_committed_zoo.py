@@ -1,6 +1,7 @@
 """The committed zoo studies (data/zoo from studies/zoo.toml, the reproduction; data/zoo-compare,
-OYMB against HER on 10 fresh seeds): every cell at its runs, seeds and budget from one clean
-commit, its tables recomputed from the cells, and REPORT showing them."""
+OYMB against HER on 10 fresh seeds; the two pilots for a second task, HER alone): every cell at
+its runs, seeds and budget from one clean commit, its tables recomputed from the cells, and REPORT
+showing them."""
 
 import json
 
@@ -16,6 +17,8 @@ from oymb.experiments.study import cell_paths, finished, load_study
 STUDIES = {  # study file: its folder in data/, its tables' prefix, the tables REPORT shows
     "zoo": ("zoo", "zoo", ("summary", "comparison", "runs")),
     "zoo-compare": ("zoo-compare", "zoo_compare", ("summary", "comparison")),
+    "zoo-maze-pilot": ("zoo-maze-pilot", "zoo_maze_pilot", ("runs",)),
+    "zoo-task-pilot": ("zoo-task-pilot", "zoo_task_pilot", ("runs",)),
 }
 
 
@@ -31,9 +34,9 @@ def test_every_zoo_cell_is_committed_at_its_runs_seeds_and_budget_from_one_clean
         assert sorted(train.seed.unique()) == [cell.config.seed + i for i in range(cell.config.runs)]
         assert set(frame.variant) == set(cell.config.variants)
         budget = cell.config.timesteps or 20_000  # 0: the FetchReach entry's n_timesteps
-        assert (train.groupby(["variant", "run"]).timesteps.max() == budget).all()
-        evals = frame[frame.phase == "eval"]
-        assert (evals.groupby(["variant", "run"]).size() == budget // cell.config.eval_freq).all()
+        assert (train.groupby(["variant", "run"]).timesteps.max() <= budget).all()  # whole episodes
+        evals = frame[frame.phase == "eval"].groupby(["variant", "run"]).timesteps
+        assert (evals.size() == budget // cell.config.eval_freq).all() and (evals.max() == budget).all()
         commit = json.loads(meta.read_text())["provenance"]["git_commit"]
         assert len(commit) == 40 and not commit.endswith("-dirty")
         commits.add(commit)
@@ -61,7 +64,7 @@ def test_the_zoo_tables_agree_with_the_cells_and_report_shows_them(study):
         frame = cells[r.cell]
         evals = frame[(frame.phase == "eval") & (frame.run == r.run) & (frame.variant == r.variant)]
         reached = evals[evals.eval_success >= 0.9].timesteps
-        assert r.steps_to_90pct == (reached.min() if len(reached) else r.steps_to_90pct)
         assert np.isnan(r.steps_to_90pct) == (len(reached) == 0)
+        assert len(reached) == 0 or r.steps_to_90pct == reached.min()
         assert r.final_eval_return == evals.sort_values("timesteps").eval_return.iloc[-1]
     assert_report_shows(tuple(f"{prefix}_{stem}" for stem in shown), (f"{prefix}_evaluations",))
