@@ -35,7 +35,7 @@ SB3_SOURCES := oymb/integrations/sb3.py oymb/integrations/sb3_pools.py oymb/core
 	oymb/core/checks.py oymb/core/box.py oymb/core/registry.py oymb/experiments/sb3_runner.py oymb/kernels.py \
 	oymb/envs/tasks.py oymb/envs/bitflip.py oymb/envs/goal_envs.py oymb/envs/robo.py
 
-.PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo why-pilot why why-rule confirm-2 zoo-maze-pilot zoo-task-pilot zoo-compare bench clean-smoke
+.PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo why-pilot why why-rule confirm-2 zoo-maze-pilot zoo-task-pilot zoo-continuing-pilot zoo-compare bench clean-smoke
 .DELETE_ON_ERROR:
 
 # torch through pip, which reads this machine's pip settings (here a CPU build on disk, where uv
@@ -271,6 +271,11 @@ zoo-task-pilot: | $(STAMP)
 	$(PY) -m oymb study studies/zoo-task-pilot.toml --out data/zoo-task-pilot $(STUDY_ARGS)
 	$(MAKE) data/notebooks/zoo_task_pilot.ipynb
 
+# exploratory: the mazes without the end at the goal (studies/zoo-continuing-pilot.toml)
+zoo-continuing-pilot: | $(STAMP)
+	$(PY) -m oymb study studies/zoo-continuing-pilot.toml --out data/zoo-continuing-pilot $(STUDY_ARGS)
+	$(MAKE) data/notebooks/zoo_continuing_pilot.ipynb
+
 ZOO_WRITES := figures/zoo_evaluations.png $(foreach t,runs summary comparison time,tables/zoo_$(t).csv tables/zoo_$(t).md)
 $(eval $(call job,data,zoo,notebooks/zoo.ipynb,studies/zoo.toml $(call code_file,zoo,--study studies/zoo.toml) \
 	oymb/analysis/zoo_report.py \
@@ -305,6 +310,14 @@ $(eval $(call job,data,zoo_task_pilot,notebooks/zoo.ipynb,studies/zoo-task-pilot
 	$(sort $(wildcard data/zoo-task-pilot/*/*.csv.gz data/zoo-task-pilot/*/*.json)),\
 	figures/zoo_task_pilot_evaluations.png $(foreach t,runs summary time,tables/zoo_task_pilot_$(t).csv tables/zoo_task_pilot_$(t).md),\
 	-p root data -p study studies/zoo-task-pilot.toml -p out data/zoo-task-pilot -p prefix zoo_task_pilot))
+
+# the continuing pilot's notebook, as the maze pilot's
+$(eval $(call job,data,zoo_continuing_pilot,notebooks/zoo.ipynb,studies/zoo-continuing-pilot.toml \
+	$(call code_file,zoo-continuing-pilot,--study studies/zoo-continuing-pilot.toml) oymb/analysis/zoo_report.py \
+	oymb/analysis/study_report.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
+	$(sort $(wildcard data/zoo-continuing-pilot/*/*.csv.gz data/zoo-continuing-pilot/*/*.json)),\
+	figures/zoo_continuing_pilot_evaluations.png $(foreach t,runs summary time,tables/zoo_continuing_pilot_$(t).csv tables/zoo_continuing_pilot_$(t).md),\
+	-p root data -p study studies/zoo-continuing-pilot.toml -p out data/zoo-continuing-pilot -p prefix zoo_continuing_pilot))
 
 # the study's notebook is a job like the others: it reruns only when a cell, the study file or
 # the analysis code changed (a fresh clone renders nothing)
