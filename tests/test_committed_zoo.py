@@ -1,5 +1,5 @@
 """The committed zoo studies (data/zoo from studies/zoo.toml, the reproduction; data/zoo-compare,
-OYMB against HER on 10 fresh seeds; the two pilots for a second task, HER alone): every cell at
+OYMB against HER on 10 fresh seeds; the pilots for a second task, HER alone): every cell at
 its runs, seeds and budget from one clean commit, its tables recomputed from the cells, and REPORT
 showing them."""
 
@@ -19,6 +19,7 @@ STUDIES = {  # study file: its folder in data/, its tables' prefix, the tables R
     "zoo-compare": ("zoo-compare", "zoo_compare", ("summary", "comparison")),
     "zoo-maze-pilot": ("zoo-maze-pilot", "zoo_maze_pilot", ("runs",)),
     "zoo-task-pilot": ("zoo-task-pilot", "zoo_task_pilot", ("runs",)),
+    "zoo-continuing-pilot": ("zoo-continuing-pilot", "zoo_continuing_pilot", ("runs",)),
 }
 
 
