@@ -35,7 +35,7 @@ SB3_SOURCES := oymb/integrations/sb3.py oymb/integrations/sb3_pools.py oymb/core
 	oymb/core/checks.py oymb/core/box.py oymb/core/registry.py oymb/experiments/sb3_runner.py oymb/kernels.py \
 	oymb/envs/tasks.py oymb/envs/bitflip.py oymb/envs/goal_envs.py oymb/envs/robo.py
 
-.PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo why-pilot why why-rule confirm-2 zoo-maze-pilot zoo-task-pilot zoo-continuing-pilot zoo-compare bench clean-smoke
+.PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo why-pilot why why-rule confirm-2 zoo-maze-pilot zoo-task-pilot zoo-continuing-pilot zoo-compare zoo-umaze bench clean-smoke
 .DELETE_ON_ERROR:
 
 # torch through pip, which reads this machine's pip settings (here a CPU build on disk, where uv
@@ -288,12 +288,24 @@ zoo-compare: | $(STAMP)
 	$(PY) -m oymb study studies/zoo-compare.toml --out data/zoo-compare $(STUDY_ARGS)
 	$(MAKE) data/notebooks/zoo_compare.ipynb
 
+# exploratory: OYMB against HER on PointMaze_UMaze, 10 seeds (studies/zoo-umaze.toml; not yet run)
+zoo-umaze: | $(STAMP)
+	$(PY) -m oymb study studies/zoo-umaze.toml --out data/zoo-umaze $(STUDY_ARGS)
+	$(MAKE) data/notebooks/zoo_umaze.ipynb
+
 $(eval $(call job,data,zoo_compare,notebooks/zoo.ipynb,studies/zoo-compare.toml \
 	$(call code_file,zoo-compare,--study studies/zoo-compare.toml) oymb/analysis/zoo_report.py \
 	oymb/analysis/study_report.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
 	$(sort $(wildcard data/zoo-compare/*/*.csv.gz data/zoo-compare/*/*.json)),\
 	figures/zoo_compare_evaluations.png $(foreach t,runs summary comparison time,tables/zoo_compare_$(t).csv tables/zoo_compare_$(t).md),\
 	-p root data -p study studies/zoo-compare.toml -p out data/zoo-compare -p prefix zoo_compare))
+
+$(eval $(call job,data,zoo_umaze,notebooks/zoo.ipynb,studies/zoo-umaze.toml \
+	$(call code_file,zoo-umaze,--study studies/zoo-umaze.toml) oymb/analysis/zoo_report.py \
+	oymb/analysis/study_report.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
+	$(sort $(wildcard data/zoo-umaze/*/*.csv.gz data/zoo-umaze/*/*.json)),\
+	figures/zoo_umaze_evaluations.png $(foreach t,runs summary comparison time,tables/zoo_umaze_$(t).csv tables/zoo_umaze_$(t).md),\
+	-p root data -p study studies/zoo-umaze.toml -p out data/zoo-umaze -p prefix zoo_umaze))
 
 # the maze pilot's notebook: the zoo's, on HER alone (no comparison table)
 $(eval $(call job,data,zoo_maze_pilot,notebooks/zoo.ipynb,studies/zoo-maze-pilot.toml \
