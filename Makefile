@@ -261,20 +261,21 @@ zoo: | $(STAMP)
 	$(PY) -m oymb study studies/zoo.toml --out data/zoo $(STUDY_ARGS)
 	$(MAKE) data/notebooks/zoo.ipynb
 
-# exploratory: which maze is the zoo's second task (studies/zoo-maze-pilot.toml): cost and a floor
-zoo-maze-pilot: | $(STAMP)
-	$(PY) -m oymb study studies/zoo-maze-pilot.toml --out data/zoo-maze-pilot $(STUDY_ARGS)
-	$(MAKE) data/notebooks/zoo_maze_pilot.ipynb
+# zoo_study(STUDY, TABLES): `make STUDY` runs studies/STUDY.toml into data/STUDY (finished jobs
+# skipped), then its notebook: notebooks/zoo.ipynb with prefix STUDY (dashes as underscores),
+# which writes the TABLES (HER alone: no comparison) and the evaluations figure
+define zoo_study
+$(1): | $(STAMP)
+	$$(PY) -m oymb study studies/$(1).toml --out data/$(1) $$(STUDY_ARGS)
+	$$(MAKE) data/notebooks/$(subst -,_,$(1)).ipynb
 
-# exploratory: two more candidates for the zoo's second task (studies/zoo-task-pilot.toml)
-zoo-task-pilot: | $(STAMP)
-	$(PY) -m oymb study studies/zoo-task-pilot.toml --out data/zoo-task-pilot $(STUDY_ARGS)
-	$(MAKE) data/notebooks/zoo_task_pilot.ipynb
-
-# exploratory: the mazes without the end at the goal (studies/zoo-continuing-pilot.toml)
-zoo-continuing-pilot: | $(STAMP)
-	$(PY) -m oymb study studies/zoo-continuing-pilot.toml --out data/zoo-continuing-pilot $(STUDY_ARGS)
-	$(MAKE) data/notebooks/zoo_continuing_pilot.ipynb
+$(call job,data,$(subst -,_,$(1)),notebooks/zoo.ipynb,studies/$(1).toml \
+	$(call code_file,$(1),--study studies/$(1).toml) oymb/analysis/zoo_report.py \
+	oymb/analysis/study_report.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
+	$(sort $(wildcard data/$(1)/*/*.csv.gz data/$(1)/*/*.json)),\
+	figures/$(subst -,_,$(1))_evaluations.png $(foreach t,$(2),tables/$(subst -,_,$(1))_$(t).csv tables/$(subst -,_,$(1))_$(t).md),\
+	-p root data -p study studies/$(1).toml -p out data/$(1) -p prefix $(subst -,_,$(1)))
+endef
 
 ZOO_WRITES := figures/zoo_evaluations.png $(foreach t,runs summary comparison time,tables/zoo_$(t).csv tables/zoo_$(t).md)
 $(eval $(call job,data,zoo,notebooks/zoo.ipynb,studies/zoo.toml $(call code_file,zoo,--study studies/zoo.toml) \
@@ -283,53 +284,15 @@ $(eval $(call job,data,zoo,notebooks/zoo.ipynb,studies/zoo.toml $(call code_file
 	$(sort $(wildcard data/zoo/*/*.csv.gz data/zoo/*/*.json)),$(ZOO_WRITES),\
 	-p root data -p study studies/zoo.toml -p out data/zoo))
 
-# exploratory: OYMB against HER at the zoo's TQC FetchReach entry, 10 fresh seeds (studies/zoo-compare.toml)
-zoo-compare: | $(STAMP)
-	$(PY) -m oymb study studies/zoo-compare.toml --out data/zoo-compare $(STUDY_ARGS)
-	$(MAKE) data/notebooks/zoo_compare.ipynb
-
-# exploratory: OYMB against HER on PointMaze_UMaze, 10 seeds (studies/zoo-umaze.toml; not yet run)
-zoo-umaze: | $(STAMP)
-	$(PY) -m oymb study studies/zoo-umaze.toml --out data/zoo-umaze $(STUDY_ARGS)
-	$(MAKE) data/notebooks/zoo_umaze.ipynb
-
-$(eval $(call job,data,zoo_compare,notebooks/zoo.ipynb,studies/zoo-compare.toml \
-	$(call code_file,zoo-compare,--study studies/zoo-compare.toml) oymb/analysis/zoo_report.py \
-	oymb/analysis/study_report.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
-	$(sort $(wildcard data/zoo-compare/*/*.csv.gz data/zoo-compare/*/*.json)),\
-	figures/zoo_compare_evaluations.png $(foreach t,runs summary comparison time,tables/zoo_compare_$(t).csv tables/zoo_compare_$(t).md),\
-	-p root data -p study studies/zoo-compare.toml -p out data/zoo-compare -p prefix zoo_compare))
-
-$(eval $(call job,data,zoo_umaze,notebooks/zoo.ipynb,studies/zoo-umaze.toml \
-	$(call code_file,zoo-umaze,--study studies/zoo-umaze.toml) oymb/analysis/zoo_report.py \
-	oymb/analysis/study_report.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
-	$(sort $(wildcard data/zoo-umaze/*/*.csv.gz data/zoo-umaze/*/*.json)),\
-	figures/zoo_umaze_evaluations.png $(foreach t,runs summary comparison time,tables/zoo_umaze_$(t).csv tables/zoo_umaze_$(t).md),\
-	-p root data -p study studies/zoo-umaze.toml -p out data/zoo-umaze -p prefix zoo_umaze))
-
-# the maze pilot's notebook: the zoo's, on HER alone (no comparison table)
-$(eval $(call job,data,zoo_maze_pilot,notebooks/zoo.ipynb,studies/zoo-maze-pilot.toml \
-	$(call code_file,zoo-maze-pilot,--study studies/zoo-maze-pilot.toml) oymb/analysis/zoo_report.py \
-	oymb/analysis/study_report.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
-	$(sort $(wildcard data/zoo-maze-pilot/*/*.csv.gz data/zoo-maze-pilot/*/*.json)),\
-	figures/zoo_maze_pilot_evaluations.png $(foreach t,runs summary time,tables/zoo_maze_pilot_$(t).csv tables/zoo_maze_pilot_$(t).md),\
-	-p root data -p study studies/zoo-maze-pilot.toml -p out data/zoo-maze-pilot -p prefix zoo_maze_pilot))
-
-# the task pilot's notebook, as the maze pilot's
-$(eval $(call job,data,zoo_task_pilot,notebooks/zoo.ipynb,studies/zoo-task-pilot.toml \
-	$(call code_file,zoo-task-pilot,--study studies/zoo-task-pilot.toml) oymb/analysis/zoo_report.py \
-	oymb/analysis/study_report.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
-	$(sort $(wildcard data/zoo-task-pilot/*/*.csv.gz data/zoo-task-pilot/*/*.json)),\
-	figures/zoo_task_pilot_evaluations.png $(foreach t,runs summary time,tables/zoo_task_pilot_$(t).csv tables/zoo_task_pilot_$(t).md),\
-	-p root data -p study studies/zoo-task-pilot.toml -p out data/zoo-task-pilot -p prefix zoo_task_pilot))
-
-# the continuing pilot's notebook, as the maze pilot's
-$(eval $(call job,data,zoo_continuing_pilot,notebooks/zoo.ipynb,studies/zoo-continuing-pilot.toml \
-	$(call code_file,zoo-continuing-pilot,--study studies/zoo-continuing-pilot.toml) oymb/analysis/zoo_report.py \
-	oymb/analysis/study_report.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
-	$(sort $(wildcard data/zoo-continuing-pilot/*/*.csv.gz data/zoo-continuing-pilot/*/*.json)),\
-	figures/zoo_continuing_pilot_evaluations.png $(foreach t,runs summary time,tables/zoo_continuing_pilot_$(t).csv tables/zoo_continuing_pilot_$(t).md),\
-	-p root data -p study studies/zoo-continuing-pilot.toml -p out data/zoo-continuing-pilot -p prefix zoo_continuing_pilot))
+# exploratory: OYMB against HER at the zoo's TQC FetchReach entry, 10 fresh seeds
+$(eval $(call zoo_study,zoo-compare,runs summary comparison time))
+# exploratory: OYMB against HER on PointMaze_UMaze, 10 seeds (not yet run)
+$(eval $(call zoo_study,zoo-umaze,runs summary comparison time))
+# exploratory pilots, HER alone: which maze is the zoo's second task (cost and a floor); two more
+# candidates; the mazes without the end at the goal
+$(eval $(call zoo_study,zoo-maze-pilot,runs summary time))
+$(eval $(call zoo_study,zoo-task-pilot,runs summary time))
+$(eval $(call zoo_study,zoo-continuing-pilot,runs summary time))
 
 # the study's notebook is a job like the others: it reruns only when a cell, the study file or
 # the analysis code changed (a fresh clone renders nothing)
