@@ -286,7 +286,7 @@ $(eval $(call job,data,zoo,notebooks/zoo.ipynb,studies/zoo.toml $(call code_file
 
 # exploratory: OYMB against HER at the zoo's TQC FetchReach entry, 10 fresh seeds
 $(eval $(call zoo_study,zoo-compare,runs summary comparison time))
-# exploratory: OYMB against HER on PointMaze_UMaze, 10 seeds (not yet run)
+# exploratory: OYMB against HER on PointMaze_UMaze, 10 seeds
 $(eval $(call zoo_study,zoo-umaze,runs summary comparison time))
 # exploratory pilots, HER alone: which maze is the zoo's second task (cost and a floor); two more
 # candidates; the mazes without the end at the goal

@@ -1,7 +1,7 @@
 """The committed zoo studies (data/zoo from studies/zoo.toml, the reproduction; data/zoo-compare,
-OYMB against HER on 10 fresh seeds; the pilots for a second task, HER alone): every cell at
-its runs, seeds and budget from one clean commit, its tables recomputed from the cells, and REPORT
-showing them."""
+OYMB against HER on 10 fresh seeds; data/zoo-umaze, the same on PointMaze_UMaze; the pilots for a
+second task, HER alone): every cell at its runs, seeds and budget from one clean commit, its tables
+recomputed from the cells, and REPORT showing them."""
 
 import json
 
@@ -17,6 +17,7 @@ from oymb.experiments.study import cell_paths, finished, load_study
 STUDIES = {  # study file: its folder in data/, its tables' prefix, the tables REPORT shows
     "zoo": ("zoo", "zoo", ("summary", "comparison", "runs")),
     "zoo-compare": ("zoo-compare", "zoo_compare", ("summary", "comparison")),
+    "zoo-umaze": ("zoo-umaze", "zoo_umaze", ("summary", "comparison", "runs")),
     "zoo-maze-pilot": ("zoo-maze-pilot", "zoo_maze_pilot", ("runs",)),
     "zoo-task-pilot": ("zoo-task-pilot", "zoo_task_pilot", ("runs",)),
     "zoo-continuing-pilot": ("zoo-continuing-pilot", "zoo_continuing_pilot", ("runs",)),
