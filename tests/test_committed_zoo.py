@@ -36,7 +36,9 @@ def test_every_zoo_cell_is_committed_at_its_runs_seeds_and_budget_from_one_clean
         assert sorted(train.seed.unique()) == [cell.config.seed + i for i in range(cell.config.runs)]
         assert set(frame.variant) == set(cell.config.variants)
         budget = cell.config.timesteps or 20_000  # 0: the FetchReach entry's n_timesteps
-        assert (train.groupby(["variant", "run"]).timesteps.max() <= budget).all()  # whole episodes
+        for _, steps in train.groupby(["variant", "run"]).timesteps:  # whole episodes, to the budget
+            lengths = steps.sort_values().diff().fillna(steps.min())  # each episode's steps
+            assert steps.max() <= budget and budget - steps.max() < lengths.max()
         evals = frame[frame.phase == "eval"].groupby(["variant", "run"]).timesteps
         assert (evals.size() == budget // cell.config.eval_freq).all() and (evals.max() == budget).all()
         commit = json.loads(meta.read_text())["provenance"]["git_commit"]
