@@ -23,6 +23,8 @@ from oymb.training.config import TrainConfig
 from oymb.training.trainer import LockstepTrainer
 
 GIB = 2**30
+GOAL = 20.0
+"""Agent-steps per second of ours at 30 agents over SB3's (issue 51)."""
 
 
 class Ours:
@@ -106,7 +108,9 @@ def main() -> None:
     ratios = pairs[:, 0] / pairs[:, 1]
     blocks = ", ".join(f"{r:.1f}" for r in ratios)
     print(f"per-block ratios (each block of ours next to one of SB3's): {blocks}")
-    print(f"ratio: {np.median(ratios):.1f}")
+    ratio = float(np.median(ratios))
+    print(f"ratio: {ratio:.1f} (median of {args.blocks} paired blocks); goal at least {GOAL:.0f}: "
+          f"{'met' if ratio >= GOAL else 'NOT met'}")
     print(memory_statement(ours.trainer))
     print("scaling (agent-steps/s of one lockstep job, to size a study's --chunk-runs; "
           "agents = 2 x runs):")

@@ -19,6 +19,8 @@ from oymb.experiments.run import DEFAULT_THREADS
 from oymb.training.config import TrainConfig
 from oymb.training.trainer import LockstepTrainer
 
+GOAL = 1.3
+
 
 def step_time(trainer: LockstepTrainer, steps: int) -> float:
     started = time.perf_counter()
@@ -47,7 +49,8 @@ def main() -> None:
     print(f"lockstep step at {args.agents} agents, LunarLander: her {np.median(her) * 1e3:.1f} ms")
     for v in variants[1:]:
         ratio = np.median(np.array(times[v]) / her)
-        print(f"{v}: {np.median(times[v]) * 1e3:.1f} ms, ratio: {ratio:.2f} (goal <= 1.3)")
+        print(f"{v}: {np.median(times[v]) * 1e3:.1f} ms, ratio: {ratio:.2f} (median of {args.blocks} paired "
+              f"blocks); goal at most {GOAL}: {'met' if ratio <= GOAL else 'NOT met'}")
 
 
 if __name__ == "__main__":
