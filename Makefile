@@ -35,7 +35,7 @@ SB3_SOURCES := oymb/integrations/sb3.py oymb/integrations/sb3_pools.py oymb/core
 	oymb/core/checks.py oymb/core/box.py oymb/core/registry.py oymb/experiments/sb3_runner.py oymb/kernels.py \
 	oymb/envs/tasks.py oymb/envs/bitflip.py oymb/envs/goal_envs.py oymb/envs/robo.py
 
-.PHONY: setup test lint pytest smoke reproduce study confirm fidelity zoo why-pilot why why-rule confirm-2 zoo-maze-pilot zoo-task-pilot zoo-continuing-pilot zoo-compare zoo-umaze bench clean-smoke
+.PHONY: setup test lint pytest smoke reproduce bench clean-smoke
 .DELETE_ON_ERROR:
 
 # torch through pip, which reads this machine's pip settings (here a CPU build on disk, where uv
@@ -165,144 +165,17 @@ build/smoke/notebooks/study.ipynb: notebooks/study.ipynb build/smoke/study/.done
 	mkdir -p build/smoke/notebooks
 	$(PAPERMILL) $< $@ -p root build/smoke -p study studies/smoke.toml -p out build/smoke/study
 
-study: | $(STAMP)
-	$(PY) -m oymb study studies/beyond.toml --out data/study $(STUDY_ARGS)
-	$(MAKE) data/notebooks/study.ipynb
-
-# the confirmatory study (docs/design.md, "Confirmatory study"), registered before it ran: its record
-# data/confirm, every cell of studies/confirm.toml, made once and never retrained (--record checks
-# it is complete and unchanged, whatever code made it), then its notebook
-confirm: | $(STAMP)
-	$(PY) -m oymb study studies/confirm.toml --out data/confirm --record
-	$(MAKE) data/notebooks/confirm.ipynb
-
-# its notebook: the registered comparisons judged, and what is read beside them
-CONFIRM_WRITES := $(foreach f,forest pairs profiles difficulty rivals goals,figures/confirm_$(f).png) \
-	$(foreach t,verdicts aggregates learning difficulty batches goals fetch_steps,tables/confirm_$(t).csv tables/confirm_$(t).md)
-$(eval $(call job,data,confirm,notebooks/confirm.ipynb,studies/confirm.toml $(call code_file,confirm,--study studies/confirm.toml) \
-	oymb/analysis/confirm_report.py oymb/analysis/aggregates.py \
-	oymb/analysis/study_report.py oymb/experiments/study.py oymb/envs/tasks.py oymb/envs/goal_envs.py \
-	oymb/envs/robo.py $(ANALYSIS_SOURCES) $(sort $(wildcard data/confirm/*/*.csv.gz data/confirm/*/*.json)),\
-	$(CONFIRM_WRITES),-p root data -p study studies/confirm.toml -p out data/confirm))
-
-# exploratory: the paper's rule for relabelled successes at study scale (studies/fidelity.toml)
-fidelity: | $(STAMP)
-	$(PY) -m oymb study studies/fidelity.toml --out data/fidelity $(STUDY_ARGS)
-	$(MAKE) data/notebooks/fidelity.ipynb
-
-FIDELITY_WRITES := $(foreach f,forest lunarlander_definitions,figures/fidelity_$(f).png) \
-	$(foreach t,verdicts epsilon_horizon lambda future time,tables/fidelity_$(t).csv tables/fidelity_$(t).md)
-$(eval $(call job,data,fidelity,notebooks/study.ipynb,studies/fidelity.toml $(call code_file,fidelity,--study studies/fidelity.toml) \
-	oymb/analysis/study_report.py \
-	oymb/experiments/study.py $(ANALYSIS_SOURCES) \
-	$(sort $(wildcard data/fidelity/*/*.csv.gz data/fidelity/*/*.json)),$(FIDELITY_WRITES),\
-	-p root data -p study studies/fidelity.toml -p out data/fidelity -p prefix fidelity))
-
-# exploratory: the why-study's pilot (studies/why-pilot.toml; docs/design.md, "When and why: the pilot"),
-# the cost of a run and where both agents learn, measured before studies/why.toml fixes its cells
-why-pilot: | $(STAMP)
-	$(PY) -m oymb study studies/why-pilot.toml --out data/why-pilot $(STUDY_ARGS)
-	$(MAKE) data/notebooks/why_pilot.ipynb
-
-$(eval $(call job,data,why_pilot,notebooks/why_pilot.ipynb,studies/why-pilot.toml $(call code_file,why-pilot,--study studies/why-pilot.toml) \
-	oymb/analysis/why.py oymb/analysis/confirm_report.py oymb/analysis/report.py oymb/experiments/result_files.py oymb/experiments/study.py \
-	$(sort $(wildcard data/why-pilot/*/*.csv.gz data/why-pilot/*/*.json)),tables/why_pilot.csv tables/why_pilot.md,\
-	-p root data -p study studies/why-pilot.toml -p out data/why-pilot))
-
-# exploratory: when and why OYMB helps (studies/why.toml; docs/design.md, "When and why OYMB helps"):
-# the crossing of agents and tasks, settings moved one at a time, MountainCar taken apart; its
-# notebook also orders the gains of every committed cell, so it reads the other studies' cells too
-why: | $(STAMP)
-	$(PY) -m oymb study studies/why.toml --out data/why $(STUDY_ARGS)
-	$(MAKE) data/notebooks/why.ipynb
-
-# the second confirmatory study (docs/design.md, "Second confirmatory study"), registered before any
-# of its jobs ran (run counts and cost from python -m oymb.analysis.confirm2): its record
-# data/confirm-2, made once at the study file's commit and never retrained (--record, as for
-# confirm), then its notebook
-confirm-2: | $(STAMP)
-	$(PY) -m oymb study studies/confirm-2.toml --out data/confirm-2 --record
-	$(MAKE) data/notebooks/confirm_2.ipynb
-
-CONFIRM_2_WRITES := figures/confirm_2_forest.png \
-	$(foreach t,verdicts outcomes plan cost,tables/confirm_2_$(t).csv tables/confirm_2_$(t).md)
-CONFIRM_2_READS := $(foreach s,confirm why why-rule zoo confirm-2,$(sort $(wildcard data/$(s)/*/*.csv.gz data/$(s)/*/*.json)))
-$(eval $(call job,data,confirm_2,notebooks/confirm_2.ipynb,studies/confirm-2.toml studies/confirm.toml \
-	studies/why.toml studies/why-rule.toml studies/zoo.toml $(call code_file,confirm-2,--study studies/confirm-2.toml) \
-	oymb/analysis/confirm2.py oymb/analysis/why_rule.py oymb/analysis/why.py oymb/analysis/confirm_report.py \
-	oymb/analysis/zoo_report.py oymb/analysis/power.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
-	$(CONFIRM_2_READS),$(CONFIRM_2_WRITES),-p root data -p study studies/confirm-2.toml -p out data/confirm-2))
-
-# exploratory: a rule for lambda (studies/why-rule.toml; docs/design.md, "A rule for lambda")
-why-rule: | $(STAMP)
-	$(PY) -m oymb study studies/why-rule.toml --out data/why-rule $(STUDY_ARGS)
-	$(MAKE) data/notebooks/why_rule.ipynb
-
-WHY_RULE_WRITES := figures/why_rule_ratios.png \
-	$(foreach t,verdicts rule cost leads,tables/why_rule_$(t).csv tables/why_rule_$(t).md)
-$(eval $(call job,data,why_rule,notebooks/why_rule.ipynb,studies/why-rule.toml \
-	$(call code_file,why-rule,--study studies/why-rule.toml) oymb/analysis/why_rule.py oymb/analysis/why.py \
-	oymb/analysis/confirm_report.py oymb/analysis/power.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
-	$(sort $(wildcard data/why-rule/*/*.csv.gz data/why-rule/*/*.json)),$(WHY_RULE_WRITES),\
-	-p root data -p study studies/why-rule.toml -p out data/why-rule))
-
-WHY_WRITES := figures/why_gain.png \
-	$(foreach t,verdicts crossing settings mountaincar gains ordering ordering_by_runner cost leads,tables/why_$(t).csv tables/why_$(t).md)
-WHY_READS := $(foreach s,confirm fidelity study study-sb3 why,$(sort $(wildcard data/$(s)/*/*.csv.gz data/$(s)/*/*.json))) \
-	$(foreach t,$(TASKS),data/results/$(t).csv.gz data/results/$(t).json data/results/$(t).diagnostics.csv.gz)
-$(eval $(call job,data,why,notebooks/why.ipynb,studies/why.toml studies/confirm.toml studies/fidelity.toml \
-	studies/beyond.toml studies/sb3.toml $(call code_file,why,--study studies/why.toml) \
-	oymb/analysis/why.py oymb/analysis/confirm_report.py oymb/analysis/power.py oymb/experiments/study.py \
-	$(ANALYSIS_SOURCES) $(WHY_READS),$(WHY_WRITES),\
-	-p root data -p study studies/why.toml -p out data/why))
-
-# exploratory: rl-baselines3-zoo reproduced before comparing (studies/zoo.toml; REPORT.md, "rl-baselines3-zoo")
-zoo: | $(STAMP)
-	$(PY) -m oymb study studies/zoo.toml --out data/zoo $(STUDY_ARGS)
-	$(MAKE) data/notebooks/zoo.ipynb
-
-# zoo_study(STUDY, TABLES): `make STUDY` runs studies/STUDY.toml into data/STUDY (finished jobs
-# skipped), then its notebook: notebooks/zoo.ipynb with prefix STUDY (dashes as underscores),
-# which writes the TABLES (HER alone: no comparison) and the evaluations figure
-define zoo_study
-$(1): | $(STAMP)
-	$$(PY) -m oymb study studies/$(1).toml --out data/$(1) $$(STUDY_ARGS)
-	$$(MAKE) data/notebooks/$(subst -,_,$(1)).ipynb
-
-$(call job,data,$(subst -,_,$(1)),notebooks/zoo.ipynb,studies/$(1).toml \
-	$(call code_file,$(1),--study studies/$(1).toml) oymb/analysis/zoo_report.py \
-	oymb/analysis/study_report.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
-	$(sort $(wildcard data/$(1)/*/*.csv.gz data/$(1)/*/*.json)),\
-	figures/$(subst -,_,$(1))_evaluations.png $(foreach t,$(2),tables/$(subst -,_,$(1))_$(t).csv tables/$(subst -,_,$(1))_$(t).md),\
-	-p root data -p study studies/$(1).toml -p out data/$(1) -p prefix $(subst -,_,$(1)))
-endef
-
-ZOO_WRITES := figures/zoo_evaluations.png $(foreach t,runs summary comparison time,tables/zoo_$(t).csv tables/zoo_$(t).md)
-$(eval $(call job,data,zoo,notebooks/zoo.ipynb,studies/zoo.toml $(call code_file,zoo,--study studies/zoo.toml) \
-	oymb/analysis/zoo_report.py \
-	oymb/analysis/study_report.py oymb/experiments/study.py $(ANALYSIS_SOURCES) \
-	$(sort $(wildcard data/zoo/*/*.csv.gz data/zoo/*/*.json)),$(ZOO_WRITES),\
-	-p root data -p study studies/zoo.toml -p out data/zoo))
-
-# exploratory: OYMB against HER at the zoo's TQC FetchReach entry, 10 fresh seeds
-$(eval $(call zoo_study,zoo-compare,runs summary comparison time))
-# exploratory: OYMB against HER on PointMaze_UMaze, 10 seeds
-$(eval $(call zoo_study,zoo-umaze,runs summary comparison time))
-# exploratory pilots, HER alone: which maze is the zoo's second task (cost and a floor); two more
-# candidates; the mazes without the end at the goal
-$(eval $(call zoo_study,zoo-maze-pilot,runs summary time))
-$(eval $(call zoo_study,zoo-task-pilot,runs summary time))
-$(eval $(call zoo_study,zoo-continuing-pilot,runs summary time))
-
-# the study's notebook is a job like the others: it reruns only when a cell, the study file or
-# the analysis code changed (a fresh clone renders nothing)
-STUDY_WRITES := $(foreach f,forest lambda epsilon_horizon future lunarlander_definitions,figures/study_$(f).png) \
-	$(foreach t,verdicts epsilon_horizon lambda future time,tables/study_$(t).csv tables/study_$(t).md)
-$(eval $(call job,data,study,notebooks/study.ipynb,studies/beyond.toml $(call code_file,study,--study studies/beyond.toml) \
-	oymb/analysis/study_report.py \
-	oymb/experiments/study.py \
-	$(ANALYSIS_SOURCES) $(sort $(wildcard data/study/*/*.csv.gz data/study/*/*.json)),$(STUDY_WRITES),\
-	-p root data -p study studies/beyond.toml -p out data/study))
+# every study with a [study] header in studies/ (docs/design.md, "Studies: one file"): `make
+# <target>` runs its cells on Ray (a second run reuses every finished cell and job; a confirmatory
+# study's record, --record, is checked and never retrained), then renders its notebook, a job as
+# above whose reads and writes come from the study's header. build/studies.mk holds the rules,
+# written from the headers by oymb/experiments/studies.py (rewritten only when they change);
+# study_data(FOLDER) is what make reads of a study's cells, PAPER_RESULTS the paper-scale results.
+study_data = $(sort $(wildcard $(1)/*/*.csv.gz $(1)/*/*.json))
+PAPER_RESULTS := $(foreach t,$(TASKS),data/results/$(t).csv.gz data/results/$(t).json data/results/$(t).diagnostics.csv.gz)
+STUDY_RULES_ERROR := $(shell $(PYTHON) oymb/experiments/studies.py rules build/studies.mk 2>&1 >/dev/null)
+$(if $(STUDY_RULES_ERROR),$(error $(STUDY_RULES_ERROR)))
+include build/studies.mk
 
 .PHONY: data/all build/smoke/all
 

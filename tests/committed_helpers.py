@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from oymb.experiments.studies import split_header
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "data"
 
@@ -45,14 +47,27 @@ def git(*args: str) -> str:
     return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
 
 
+def registered_at(commit: str, study: str) -> bytes:
+    """The study as registered in ``study``'s file at ``commit``: its bytes without the ``[study]``
+    header (``oymb.experiments.studies.split_header``)."""
+    text = subprocess.run(["git", "show", f"{commit}:{study}"], cwd=ROOT, capture_output=True,
+                          check=True).stdout.decode()
+    return split_header(text)[1].encode()
+
+
 def assert_fixed_before_its_data(study: str, folder: str, also: tuple[str, ...] = ()) -> None:
-    """The study file ``study`` was added in one commit and never changed after it, and that commit
-    is an ancestor of, and not among, the commits of ``data/<folder>``, of the commit its first cell
-    ran at and of ``also``."""
+    """The study file ``study`` was added in one commit and what it registered never changed after
+    it (a commit since may have added or changed its header alone, and the file now holds the same
+    study), and that commit is an ancestor of, and not among, the commits of ``data/<folder>``, of
+    the commit its first cell ran at and of ``also``."""
     added = git("log", "--diff-filter=A", "--format=%H", "--", study).splitlines()
     assert len(added) == 1
     fixed = added[0]
-    assert git("log", "--format=%H", f"{fixed}..HEAD", "--", study) == ""
+    registered = registered_at(fixed, study)
+    for later in git("log", "--format=%H", f"{fixed}..HEAD", "--", study).splitlines():
+        assert registered_at(later, study) == registered, f"{study} changed what it registered at {later}"
+    now = split_header((ROOT / study).read_text())[1].encode()
+    assert now == registered, f"{study} changed what it registered"
     ran_at = json.loads(next((DATA / folder).glob("*/*.json")).read_text())["provenance"]["git_commit"]
     data_commits = git("log", "--format=%H", "--", f"data/{folder}").splitlines()
     assert data_commits and fixed not in data_commits

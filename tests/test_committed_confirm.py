@@ -3,7 +3,6 @@ any of its results, every cell at its runs and seeds from one clean commit and t
 hash, and every table the report shows recomputed from the cells, the Holm adjustment and the
 decision rule by hand."""
 
-import hashlib
 import json
 from functools import partial
 
@@ -23,6 +22,7 @@ from scipy import stats
 from oymb.analysis import aggregates, confirm_report
 from oymb.analysis.stats import ALPHA
 from oymb.analysis.study_report import load_cells
+from oymb.experiments.studies import registered_digest
 from oymb.experiments.study import cell_paths, check_record, load_hypotheses, load_study
 
 STUDY = ROOT / "studies" / "confirm.toml"
@@ -46,7 +46,7 @@ table = partial(committed_table, "confirm")
 
 
 def test_every_cell_is_committed_at_its_runs_and_seeds_from_one_clean_commit_and_the_file():
-    digest = hashlib.sha256(STUDY.read_bytes()).hexdigest()
+    digest = registered_digest(STUDY)  # the file less its header
     commits = set()
     assert [c.name for c in check_record(STUDY, DATA / "confirm")] == [c.name for c in load_study(STUDY)]
     for cell in load_study(STUDY):

@@ -3,7 +3,6 @@ its design section before any of its jobs ran, every cell at its runs and seeds 
 commit, the study file's hash and the kernel settings, and every verdict, outcome, plan and cost
 the report shows recomputed from the cells, the Holm adjustment and the decision rule by hand."""
 
-import hashlib
 import json
 from functools import partial
 
@@ -22,6 +21,7 @@ from committed_helpers import (
 from oymb.analysis import confirm2, why, why_rule
 from oymb.analysis.confirm_report import finals, hypothesis_table
 from oymb.analysis.stats import ALPHA, MARGIN, holm
+from oymb.experiments.studies import registered_digest
 from oymb.experiments.study import cell_paths, check_record, load_hypotheses, load_study
 
 STUDY = ROOT / "studies" / "confirm-2.toml"
@@ -46,7 +46,7 @@ def verdicts(cells):
 
 
 def test_every_cell_is_committed_at_its_runs_and_seeds_from_one_clean_commit_the_file_and_kernels(cells):
-    digest = hashlib.sha256(STUDY.read_bytes()).hexdigest()
+    digest = registered_digest(STUDY)  # the file less its header
     assert [c.name for c in check_record(STUDY, OUT)] == [c.name for c in load_study(STUDY)]
     commits = set()
     for cell in load_study(STUDY):

@@ -2,7 +2,6 @@
 results, every cell at its runs and seeds from one clean commit and the study file's hash, with
 greedy evaluation, every table the report shows recomputed from the cells, and its figure shown."""
 
-import hashlib
 import json
 from functools import partial
 
@@ -19,6 +18,7 @@ from committed_helpers import (
 
 from oymb.analysis import why
 from oymb.analysis.stats import ALPHA, holm
+from oymb.experiments.studies import registered_digest
 from oymb.experiments.study import cell_paths, check_record, load_hypotheses, load_study
 
 STUDY = ROOT / "studies" / "why.toml"
@@ -43,7 +43,7 @@ def verdicts(cells):
 
 
 def test_every_cell_is_committed_at_its_runs_and_seeds_from_one_clean_commit_and_is_evaluated(cells):
-    digest = hashlib.sha256(STUDY.read_bytes()).hexdigest()
+    digest = registered_digest(STUDY)  # the file less its header
     design = load_study(STUDY)
     check_record(STUDY, DATA / "why")  # every cell made from the file as it is, and verified
     commits = set()
@@ -98,7 +98,8 @@ def test_the_family_tables_gains_ordering_cost_and_leads_agree_with_the_cells(ce
     assert_same_table(table("settings"), settings, "why_settings")
     mountaincar = why.family_table(verdicts, design, cells, "mountaincar", "M-mountaincar")
     assert_same_table(table("mountaincar"), mountaincar, "why_mountaincar")
-    gains = why.gain_table(why.every_cell(DATA, ROOT, {**why.STUDIES, "why": (STUDY, "why")}))
+    studies = {**why.STUDIES, "why": (STUDY, "why")}
+    gains = why.gain_table(why.every_cell(DATA, ROOT, studies), runners=why.every_runner(DATA, ROOT, studies))
     assert_same_table(table("gains"), gains, "why_gains")
     assert set(gains.study) >= {"paper", "confirm", "why"}
     assert_same_table(table("ordering"), why.ordering(gains), "why_ordering")

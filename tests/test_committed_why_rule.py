@@ -3,7 +3,6 @@ any of its results, every cell at its runs and seeds from one clean commit and t
 hash, with greedy evaluation, every table the report shows recomputed from the cells, and its
 figure shown."""
 
-import hashlib
 import json
 from functools import partial
 
@@ -20,6 +19,7 @@ from committed_helpers import (
 
 from oymb.analysis import why, why_rule
 from oymb.analysis.stats import ALPHA, holm
+from oymb.experiments.studies import registered_digest
 from oymb.experiments.study import cell_paths, check_record, load_hypotheses, load_study
 
 STUDY = ROOT / "studies" / "why-rule.toml"
@@ -44,7 +44,7 @@ def verdicts(cells):
 
 
 def test_every_cell_is_committed_at_its_runs_and_seeds_from_one_clean_commit_and_is_evaluated(cells):
-    digest = hashlib.sha256(STUDY.read_bytes()).hexdigest()
+    digest = registered_digest(STUDY)  # the file less its header
     check_record(STUDY, OUT)  # every cell made from the file as it is, and verified
     commits = set()
     for cell in load_study(STUDY):

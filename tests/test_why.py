@@ -342,7 +342,7 @@ def test_the_ordering_within_each_runner_ranks_its_own_cells():
         frame = cell([2, 2], [k, k], oymb_share=0.5 - 0.1 * k)
         frame = frame.rename(columns={"nonzero_fraction": "batch_success"})
         cells[("s", f"b{k}")] = (frame, None)
-    table = gain_table(cells)
+    table = gain_table(cells, runners={("s", f"b{k}"): "sb3" for k in (1, 2, 3, 4)})
     assert list(table.runner) == ["lockstep"] * 4 + ["sb3"] * 4
     within = ordering_by_runner(table).set_index(["runner", "predictor"])
     assert within.spearman_rho["lockstep", "extra_share"] == pytest.approx(1.0)

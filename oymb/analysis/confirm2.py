@@ -174,8 +174,7 @@ def cost_table(study: str = STUDY, root: Path | str = ".", chunk_runs: int = 20)
     """The study's job-hours before it runs: each arm it trains (an arm two cells share trains
     once, ``oymb.experiments.study.plan``) at its runs times the job-seconds per run its earlier
     cell's arm took (the rule's arm, or the box where the rule stands in), with a total row."""
-    from oymb.analysis.why import _arm_variant
-    from oymb.experiments.study import arm_name, cell_paths, plan
+    from oymb.experiments.study import arm_name, arm_variant, cell_paths, plan
 
     root = Path(root)
     cells = load_study(root / study)
@@ -192,7 +191,7 @@ def cost_table(study: str = STUDY, root: Path | str = ".", chunk_runs: int = 20)
             record = json.loads(cell_paths(root / SOURCES[source.study][1], earlier)[1].read_text())
             for v in earlier.config.variants:
                 took = sum(j["wall_time_s"] for j in record["jobs"]
-                           if _arm_variant(j["arm"], earlier.config.variants) == v)
+                           if arm_variant(j["arm"], earlier.config.variants) == v)
                 seconds[key + (v,)] = took / earlier.config.runs
         runs = sum(job.config.runs for job in jobs)
         rows.append({"cell": cell.name, "variant": variant, "runs": runs, "jobs": len(jobs),

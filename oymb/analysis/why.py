@@ -16,7 +16,6 @@ cells that have it.
 from __future__ import annotations
 
 import json
-import re
 import warnings
 from pathlib import Path
 
@@ -30,7 +29,7 @@ from oymb.analysis.stats import ALPHA, CONFIDENCE, RESAMPLES
 from oymb.core.variants import VARIANTS
 from oymb.envs.tasks import PAPER_TASKS, TASKS
 from oymb.experiments.result_files import read_diagnostics, read_verified_csv
-from oymb.experiments.study import Cell, Hypothesis, cell_paths, load_study
+from oymb.experiments.study import Cell, Hypothesis, arm_variant, cell_paths, load_study
 from oymb.training.config import TrainConfig
 
 PREDICTORS = {
@@ -93,21 +92,19 @@ def cell_facts(frame: pd.DataFrame, diagnostics: pd.DataFrame | None = None,
 
 
 def gain_table(cells: dict[tuple[str, str], tuple[pd.DataFrame, pd.DataFrame | None]],
-               variant: str = "oymb", baseline: str = "her") -> pd.DataFrame:
-    """``cell_facts`` of every (study, cell) that has both arms, one row each."""
+               variant: str = "oymb", baseline: str = "her",
+               runners: dict[tuple[str, str], str] | None = None) -> pd.DataFrame:
+    """``cell_facts`` of every (study, cell) that has both arms, one row each, with the runner that
+    trained it (``runners``, from each cell's config: ``every_runner``; "lockstep" where not given)."""
     rows = []
     for (study, cell), (frame, diagnostics) in cells.items():
         if {variant, baseline} <= set(frame.variant.unique()):
-            rows.append({"study": study, "cell": cell, "runner": _runner(frame),
+            runner = (runners or {}).get((study, cell), "lockstep")
+            rows.append({"study": study, "cell": cell, "runner": runner,
                          **cell_facts(frame, diagnostics, variant, baseline)})
     columns = ["study", "cell", "runner", "runs", "her_final_mean", "oymb_final_mean", "gain", *PREDICTORS,
                "reuse"]
     return pd.DataFrame(rows, columns=columns)
-
-
-def _runner(frame: pd.DataFrame) -> str:
-    """Which runner trained a cell's rows, by its batch share's column (``BATCH_SHARE``)."""
-    return "lockstep" if BATCH_SHARE[0] in frame.columns else "sb3"
 
 
 def ordering(table: pd.DataFrame) -> pd.DataFrame:
@@ -147,20 +144,12 @@ def pilot_table(cells: dict[str, tuple[pd.DataFrame, pd.DataFrame | None]], jobs
         known = {*VARIANTS, *frame.variant.unique()}
         for variant in frame.variant.unique():
             mine = finals[variant].dropna()
-            times = [j["wall_time_s"] for j in jobs.get(name, []) if _arm_variant(j["arm"], known) == variant]
+            times = [j["wall_time_s"] for j in jobs.get(name, []) if arm_variant(j["arm"], known) == variant]
             rows.append({"cell": name, "variant": variant, "runs": len(mine),
                          "final_mean": float(mine.mean()), "runs_learning": int((mine > rate).sum()),
                          "last_eval_success": last_evaluation(diagnostics, variant),
                          "seconds_per_run": sum(times) / len(mine) if times else np.nan})
     return pd.DataFrame(rows)
-
-
-def _arm_variant(arm: str, variants) -> str | None:
-    """Which of ``variants`` an arm's folder (``<label>-<variant>-<hash>``) trains: the longest
-    that ends its name, so that ``oymb-her``'s arm is not HER's."""
-    label = re.sub(r"-[0-9a-f]+$", "", arm)
-    found = [v for v in variants if label.endswith(f"-{v}")]
-    return max(found, key=len) if found else None
 
 
 STUDIES = {
@@ -206,6 +195,20 @@ def every_cell(root: Path | str, repository: Path | str = ".",
             for name, found in study_cells(repository / path, root / folder).items():
                 cells[(study, name)] = found
     return cells
+
+
+def every_runner(root: Path | str, repository: Path | str = ".",
+                 studies: dict[str, tuple[str, str]] = STUDIES) -> dict[tuple[str, str], str]:
+    """The runner of each cell ``every_cell`` finds, as its study file's config gives it (the
+    paper-scale tasks are lockstep)."""
+    root, repository = Path(root), Path(repository)
+    found = {("paper", task): "lockstep" for task in PAPER_TASKS
+             if (root / "results" / f"{task}.json").exists()}
+    for study, (path, folder) in studies.items():
+        if (repository / path).exists() and (root / folder).exists():
+            found |= {(study, cell.name): cell.runner for cell in load_study(repository / path)
+                      if cell_paths(root / folder, cell)[1].exists()}
+    return found
 
 
 def last_evaluation(diagnostics: pd.DataFrame | None, variant: str) -> float:
@@ -388,6 +391,8 @@ def against(rows: pd.DataFrame, cells: Cells, reference: str, variant: str = "oy
     """``rows`` (``family_rows``) with each comparison's ratio over ``reference``'s (``variant``
     against the row's baseline in that cell; ``ratio_of_ratios``): does OYMB's effect there
     differ from its effect in the reference cell? The reference's own row has none."""
+    if reference not in cells:
+        raise ValueError(f"unknown reference cell {reference!r}; expected one of {', '.join(cells)}")
     found = []
     for row in rows.itertuples():
         mine = run_finals(cells[row.cell][0])[[row.variant, row.baseline]].dropna()

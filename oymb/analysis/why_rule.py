@@ -13,8 +13,8 @@ from scipy import stats
 
 from oymb.analysis.confirm_report import finals as run_finals
 from oymb.analysis.stats import CONFIDENCE, RESAMPLES
-from oymb.analysis.why import Cells, _arm_variant, agent_and_task, cell_facts, last_evaluation
-from oymb.experiments.study import Cell, cell_paths, load_study
+from oymb.analysis.why import Cells, agent_and_task, cell_facts, last_evaluation
+from oymb.experiments.study import Cell, arm_variant, cell_paths, load_study
 
 RULE, BOX, BASELINE = "oymb-capped", "oymb", "her"
 COMPARISONS = {"rule_vs_her": (RULE, BASELINE), "box_vs_her": (BOX, BASELINE), "rule_vs_box": (RULE, BOX)}
@@ -84,7 +84,7 @@ def cost_by_cell(study_file: Path | str, out: Path | str) -> pd.DataFrame:
         seen.update((job["arm"], job["job"]) for job in jobs)
         hours = {v: 0.0 for v in cell.config.variants}
         for job in fresh:
-            hours[_arm_variant(job["arm"], cell.config.variants)] += job["wall_time_s"] / 3600
+            hours[arm_variant(job["arm"], cell.config.variants)] += job["wall_time_s"] / 3600
         rows.append({"cell": cell.name, "runs": cell.config.runs, "jobs": len(fresh),
                      **{f"{v}_job_hours": h for v, h in hours.items()}, "job_hours": sum(hours.values())})
     table = pd.DataFrame(rows)

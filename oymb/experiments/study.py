@@ -37,6 +37,8 @@ from oymb.experiments.jobs import RUNNERS, Job, differences, identity, run_job, 
 from oymb.experiments.lock import FolderLock
 from oymb.experiments.provenance import provenance
 from oymb.experiments.result_files import read_diagnostics, read_verified_csv, write_json, write_result
+from oymb.experiments.studies import StudyHeader, StudyHeaderError, read_header, registered_digest
+from oymb.experiments.studies import study_header as _study_header
 
 CELL_KEYS = RUNNERS["lockstep"].keys
 """What a lockstep cell may set (every ``TrainConfig`` setting but ``first_run``); everything
@@ -77,6 +79,14 @@ def arm_name(arm) -> str:
     return f"{label}-{arm.variants[0]}-{hashlib.sha256(settings.encode()).hexdigest()[:10]}"
 
 
+def arm_variant(arm: str, variants) -> str | None:
+    """Which of ``variants`` the arm folder ``arm`` (``arm_name``: ``<label>-<variant>-<hash>``)
+    trains, None if none: the longest that ends its label, so that ``oymb-her``'s arm is not HER's."""
+    label = re.sub(r"-[0-9a-f]+$", "", arm)
+    found = [v for v in variants if label.endswith(f"-{v}")]
+    return max(found, key=len) if found else None
+
+
 def parse_overrides(pairs: list[str] | None) -> dict:
     """``KEY=VALUE`` settings (VALUE in TOML syntax) as a dict; ``StudyError`` for a bad one."""
     found = {}
@@ -98,16 +108,14 @@ def load_study(path: Path | str, overrides: dict | None = None) -> list[Cell]:
     wrong in it."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
-    except OSError as e:
-        raise StudyError(f"cannot read study file {path}: {e.strerror}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise StudyError(f"{path} is not valid TOML: {e}") from None
+        header, data = read_header(path)  # the header apart: the rest is the study as made
+    except StudyHeaderError as e:
+        raise StudyError(str(e)) from None
     unknown = set(data) - {"cells", "grids", "defaults", "hypotheses"}
     if unknown:
-        raise StudyError(f"{path}: unknown top-level key {sorted(unknown)[0]!r}; expected [cells.NAME] "
-                         "and [grids.NAME] tables, an optional [defaults] table and optional "
-                         "[hypotheses.NAME] tables")
+        raise StudyError(f"{path}: unknown top-level key {sorted(unknown)[0]!r}; expected an opening "
+                         "[study] header, [cells.NAME] and [grids.NAME] tables, an optional [defaults] "
+                         "table and optional [hypotheses.NAME] tables")
     defaults = data.get("defaults", {})
     if not isinstance(defaults, dict):
         raise StudyError(f"{path}: defaults must be a table of settings")
@@ -134,7 +142,22 @@ def load_study(path: Path | str, overrides: dict | None = None) -> list[Cell]:
             raise StudyError(f"{where}: {e}") from None
         found.append(Cell(name, config, {"runner": runner, **spec} if runner != "lockstep" else spec))
     hypotheses(path, data, found)  # checked with the cells: a study file is refused whole
+    names = [cell.name for cell in found]
+    for cell in header.retests if header else ():
+        if cell not in names:
+            raise StudyError(f"{path}: [study] retests {cell!r}, which is not one of its cells; expected "
+                             f"one of {', '.join(names)}")
     return found
+
+
+def study_header(path: Path | str) -> StudyHeader:
+    """What study file ``path`` says it is (its ``[study]`` header: kind, record, notebook, analyses,
+    tables, figures, the studies it reads, the cells it retests); ``StudyError`` (one line) if it
+    has none or a bad one."""
+    try:
+        return _study_header(path)
+    except StudyHeaderError as e:
+        raise StudyError(str(e)) from None
 
 
 def grid_cells(path: Path, grids: dict, taken: set[str], defaults: dict | None = None) -> dict[str, dict]:
@@ -339,7 +362,7 @@ def check_record(path: Path | str, out: Path | str) -> list[Cell]:
     recorded SHA-256) at the settings the file gives it now, whatever code made it. Trains nothing;
     ``StudyError`` in one line for the first cell that is not so."""
     cells = load_study(path)
-    digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    digest = registered_digest(path)  # a header added since leaves what was registered as it was
     for cell in cells:
         csv, meta = cell_paths(Path(out), cell)
         if not meta.exists():
@@ -364,8 +387,9 @@ def cell_paths(out: Path, cell: Cell) -> tuple[Path, Path]:
 
 
 def study_file(path: Path | str, overrides: dict | None = None) -> dict:
-    """The study file as its results record it: path, SHA-256 and any overrides."""
-    made = {"path": str(path), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
+    """The study file as its results record it: path, SHA-256 of the study as made (the file without
+    its header, ``registered_digest``) and any overrides."""
+    made = {"path": str(path), "sha256": registered_digest(path)}
     return {**made, "overrides": overrides} if overrides else made
 
 

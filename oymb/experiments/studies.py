@@ -1,0 +1,378 @@
+"""What each study is, from its own file: the ``[study]`` header table, and the make rules and the
+list of studies that come from it (docs/design.md, "Studies: one file").
+
+A study file opens with its header: the ``[study]`` table, from the file's first line through its
+first blank line. It says what kind of study it is, where its record lies, which notebook renders
+it, the analyses that notebook runs (named functions of ``oymb.analysis``), the tables and figures
+it writes, the other studies it reads and the earlier cells it retests. The rest of the file is the
+study as registered: its cells, seeds, runs and hypotheses. A study's SHA-256, in its cells'
+JSON, is taken over that rest alone (``registered_digest``), so a header added to a registered
+study leaves what was registered, and its hash, as it was.
+
+    python oymb/experiments/studies.py rules FILE   # the make rules of every study, rewritten only if changed
+    python oymb/experiments/studies.py list         # every study: target, kind, record, file
+
+Standard library only, like ``oymb/experiments/freshness.py``: make runs it with any Python 3.11.
+"""
+
+from __future__ import annotations
+
+import ast
+import hashlib
+import json
+import re
+import sys
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+KINDS = ("confirmatory", "exploratory", "pilot")
+"""A confirmatory study was registered before it ran and is never retrained (``--record``); an
+exploratory one gives leads, not findings; a pilot measures what a later study needs."""
+PAPER_RESULTS = "results"
+"""The name under ``reads`` of the paper-scale results (``data/results/<task>.*``)."""
+PIPELINE = "reproduce"
+"""A study whose ``target`` is this is rendered by the paper's pipeline (``make reproduce``), which
+has no rule of its own per study."""
+DEFAULT_NOTEBOOK = "notebooks/study.ipynb"
+KEYS = {"kind", "record", "notebook", "target", "prefix", "analyses", "tables", "figures", "reads",
+        "retests"}
+OPENING = re.compile(r"^\[study\][ \t]*(#.*)?$")
+NAME = re.compile(r"^[a-z0-9][a-z0-9-]*$")
+STEM = re.compile(r"^[a-z0-9][a-z0-9_]*$")
+RECORD = re.compile(r"^data/[A-Za-z0-9][A-Za-z0-9._-]*$")
+NOTEBOOK = re.compile(r"^notebooks/[A-Za-z0-9_-]+\.ipynb$")
+ANALYSIS = re.compile(r"^([a-z_][a-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_]*)$")
+RETEST = re.compile(r"^([a-z0-9][a-z0-9-]*)/([A-Za-z0-9][A-Za-z0-9._-]*)$")
+
+
+class StudyHeaderError(ValueError):
+    """A study header that cannot be used; the message (one line) names the bad value and what
+    would be accepted."""
+
+
+@dataclass(frozen=True)
+class StudyHeader:
+    """A study file's ``[study]`` table, checked, with its defaults written in."""
+
+    path: Path
+    kind: str
+    record: str
+    """The folder its cells are written to, e.g. ``data/why``."""
+    notebook: str = DEFAULT_NOTEBOOK
+    target: str = ""
+    """``make <target>`` trains it and renders its notebook (default: the file's stem)."""
+    prefix: str = ""
+    """Its tables' and figures' names start ``<prefix>_`` (default: the target, dashes as
+    underscores); also the notebook job's name, ``data/.make/<prefix>.json``."""
+    analyses: tuple[str, ...] = ()
+    """The named functions its notebook runs, ``module.function`` in ``oymb.analysis``."""
+    tables: tuple[str, ...] = ()
+    """What its notebook writes: ``data/tables/<name>.csv`` and ``.md`` for each, each name its
+    prefix or starting with it."""
+    figures: tuple[str, ...] = ()
+    """``data/figures/<name>.png`` for each, named as the tables are."""
+    reads: tuple[str, ...] = ()
+    """The other studies (file stems beside this one) whose cells its notebook reads, and
+    ``results`` for the paper-scale results."""
+    retests: dict[str, str] = field(default_factory=dict)
+    """Each of its cells that retests an earlier one: cell -> ``study/cell``."""
+
+    @property
+    def name(self) -> str:
+        """The study's name: its file's stem."""
+        return self.path.stem
+
+    @property
+    def writes(self) -> list[str]:
+        """What its notebook writes, as paths under the data root."""
+        return ([f"figures/{f}.png" for f in self.figures]
+                + [f"tables/{t}.{s}" for t in self.tables for s in ("csv", "md")])
+
+
+def split_header(text: str) -> tuple[str, str]:
+    """(header, registered): the ``[study]`` table that opens ``text``, through its first blank
+    line, and the rest; ``("", text)`` where the file opens with no header."""
+    lines = text.splitlines(keepends=True)
+    if not lines or not OPENING.match(lines[0].rstrip("\r\n")):
+        return "", text
+    end = next((i + 1 for i, line in enumerate(lines) if not line.strip()), len(lines))
+    return "".join(lines[:end]), "".join(lines[end:])
+
+
+def registered_bytes(path: Path | str) -> bytes:
+    """The study as registered: the file's bytes without its header."""
+    data = Path(path).read_bytes()
+    header, _ = split_header(data.decode("utf-8", errors="surrogateescape"))
+    return data[len(header.encode("utf-8", errors="surrogateescape")):]
+
+
+def registered_digest(path: Path | str) -> str:
+    """SHA-256 of the study as registered (``registered_bytes``): what its cells' JSON records."""
+    return hashlib.sha256(registered_bytes(path)).hexdigest()
+
+
+def _strings(path: Path, key: str, value, pattern: re.Pattern, accepted: str) -> tuple[str, ...]:
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise StudyHeaderError(f"{path}: [study] {key} must be a list of strings, got {value!r}")
+    for v in value:
+        if not pattern.match(v):
+            raise StudyHeaderError(f"{path}: [study] {key} {v!r} is not {accepted}")
+    if len(set(value)) < len(value):
+        twice = next(v for v in value if value.count(v) > 1)
+        raise StudyHeaderError(f"{path}: [study] {key} names {twice!r} twice")
+    return tuple(value)
+
+
+def _string(path: Path, key: str, value, pattern: re.Pattern, accepted: str) -> str:
+    if not isinstance(value, str) or not pattern.match(value):
+        raise StudyHeaderError(f"{path}: [study] {key} {value!r} is not {accepted}")
+    return value
+
+
+def analysis_functions(module_file: Path) -> list[str]:
+    """The top-level functions of an analysis module, read as text (nothing is imported)."""
+    tree = ast.parse(module_file.read_text())
+    return [n.name for n in tree.body if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef)]
+
+
+def parse_header(path: Path, table: dict, cells: set[str] | None = None) -> StudyHeader:
+    """The header of study file ``path`` from its ``[study]`` table; ``cells`` (where known) are
+    the study's cell names, which ``retests`` keys must be among."""
+    root = path.resolve().parent.parent  # studies/ sits in the repository's root
+    # what the header names in the repository is checked where the file sits in one (not in a
+    # copy of the file alone)
+    here = (root / "oymb" / "analysis").is_dir() and (root / "notebooks").is_dir()
+    if not isinstance(table, dict):
+        raise StudyHeaderError(f"{path}: study must be a [study] table")
+    unknown = sorted(set(table) - KEYS)
+    if unknown:
+        raise StudyHeaderError(f"{path}: [study] has unknown key {unknown[0]!r}; expected some of "
+                               f"{', '.join(sorted(KEYS))}")
+    for key in ("kind", "record"):
+        if key not in table:
+            raise StudyHeaderError(f"{path}: [study] needs {key} (kind: one of {', '.join(KINDS)}; "
+                                   "record: its data folder, e.g. 'data/why')")
+    kind = table["kind"]
+    if kind not in KINDS:
+        raise StudyHeaderError(f"{path}: [study] kind {kind!r} is not one of {', '.join(KINDS)}")
+    record = _string(path, "record", table["record"], RECORD, "a folder data/NAME")
+    notebook = _string(path, "notebook", table.get("notebook", DEFAULT_NOTEBOOK), NOTEBOOK,
+                       "a notebook notebooks/NAME.ipynb")
+    if here and not (root / notebook).is_file():
+        there = sorted(p.name for p in (root / "notebooks").glob("*.ipynb"))
+        raise StudyHeaderError(f"{path}: [study] notebook {notebook!r} does not exist; the notebooks "
+                               f"are {', '.join(there)}")
+    target = _string(path, "target", table.get("target", path.stem), NAME,
+                     "a make target of lower-case letters, digits and dashes")
+    prefix = _string(path, "prefix", table.get("prefix", target.replace("-", "_")), STEM,
+                     "a name of lower-case letters, digits and underscores")
+    analyses = _strings(path, "analyses", table.get("analyses", []), ANALYSIS,
+                        "a function of oymb.analysis as module.function, e.g. 'why.why_table'")
+    for named in analyses:
+        module, function = ANALYSIS.match(named).groups()
+        source = root / "oymb" / "analysis" / f"{module}.py"
+        if not here:
+            continue
+        if not source.is_file():
+            there = sorted(p.stem for p in source.parent.glob("[a-z]*.py"))
+            raise StudyHeaderError(f"{path}: [study] analyses {named!r}: no module oymb.analysis.{module}; "
+                                   f"expected one of {', '.join(there)}")
+        defined = analysis_functions(source)
+        if function not in defined:
+            raise StudyHeaderError(f"{path}: [study] analyses {named!r}: oymb.analysis.{module} has no "
+                                   f"function {function!r}; it has {', '.join(defined)}")
+    own = re.compile(rf"^{prefix}(_[a-z0-9_]+)?$")
+    tables = _strings(path, "tables", table.get("tables", []), own, f"{prefix!r} or a name {prefix}_...")
+    figures = _strings(path, "figures", table.get("figures", []), own, f"{prefix!r} or a name {prefix}_...")
+    others = sorted(p.stem for p in path.parent.glob("*.toml") if p != path)
+    reads = _strings(path, "reads", table.get("reads", []), NAME, "a study's name")
+    for name in reads:
+        if here and name != PAPER_RESULTS and name not in others:
+            raise StudyHeaderError(f"{path}: [study] reads {name!r}, which is no study beside it; expected "
+                                   f"{PAPER_RESULTS!r} or one of {', '.join(others)}")
+    retests = table.get("retests", {})
+    if not isinstance(retests, dict) or not all(isinstance(v, str) for v in retests.values()):
+        raise StudyHeaderError(f"{path}: [study] retests must be a table of cell = \"study/cell\"")
+    for cell, earlier in retests.items():
+        if cells is not None and cell not in cells:
+            raise StudyHeaderError(f"{path}: [study] retests {cell!r}, which is not one of its cells; "
+                                   f"expected one of {', '.join(sorted(cells))}")
+        found = RETEST.match(earlier)
+        if not found or here and found.group(1) not in [*others, path.stem]:
+            raise StudyHeaderError(f"{path}: [study] retests {cell} = {earlier!r}: expected 'study/cell' "
+                                   f"with study one of {', '.join([*others, path.stem])}")
+    return StudyHeader(path, kind, record, notebook, target, prefix, analyses, tables, figures, reads,
+                       dict(retests))
+
+
+def read_header(path: Path | str) -> tuple[StudyHeader | None, dict]:
+    """(header, registered): the header of study file ``path`` (None if it has none) and its
+    registered content parsed; ``StudyHeaderError`` (one line) for a bad header."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise StudyHeaderError(f"cannot read study file {path}: {e.strerror}") from None
+    header, rest = split_header(text)
+    try:
+        table, registered = tomllib.loads(header), tomllib.loads(rest)
+    except tomllib.TOMLDecodeError as e:
+        raise StudyHeaderError(f"{path} is not valid TOML: {e}") from None
+    if "study" in registered:
+        raise StudyHeaderError(f"{path}: the [study] table must open the file and end at its first "
+                               "blank line (the rest is the study as registered)")
+    if not header:
+        return None, registered
+    extra = sorted(set(table) - {"study"})
+    if extra:
+        raise StudyHeaderError(f"{path}: the header holds {extra[0]!r} beside [study]; end the [study] "
+                               "table with a blank line")
+    cells = registered.get("cells") if not registered.get("grids") else None
+    return parse_header(path, table["study"], set(cells) if isinstance(cells, dict) else None), registered
+
+
+def study_header(path: Path | str) -> StudyHeader:
+    """The checked header of study file ``path``; ``StudyHeaderError`` (one line) if it has none or
+    it is bad."""
+    found, _ = read_header(path)
+    if found is None:
+        raise StudyHeaderError(f"{path}: no [study] header; a study file opens with a [study] table "
+                               "(kind, record, ...) ended by a blank line")
+    return found
+
+
+def study_headers(folder: Path | str = "studies") -> list[StudyHeader]:
+    """The header of every study file in ``folder`` that has one, by file name."""
+    found = [read_header(p)[0] for p in sorted(Path(folder).glob("*.toml"))]
+    return [h for h in found if h is not None]
+
+
+def listing(folder: Path | str = "studies") -> str:
+    """Every study with a header, as a Markdown table: what ``make`` target makes it, its kind, its
+    record and its file."""
+    rows = ["| make target | kind | record | study file | retests |", "|---|---|---|---|---|"]
+    for h in study_headers(folder):
+        rows.append(f"| `{h.target}` | {h.kind} | `{h.record}/` | `{h.path.as_posix()}` | "
+                    f"{len(h.retests) or ''} |")
+    return "\n".join(rows) + "\n"
+
+
+# ---- make rules
+
+def _module_file(root: Path, dotted: str) -> Path | None:
+    parts = dotted.split(".")
+    for candidate in (root.joinpath(*parts).with_suffix(".py"), root.joinpath(*parts, "__init__.py")):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def _imports(root: Path, source: str) -> list[Path]:
+    """The package's modules that ``source`` imports (``from oymb.a import b`` names module
+    ``oymb/a/b.py`` where it is one, else ``oymb/a.py``); package ``__init__`` files left out."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        names = []
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names = [f"{node.module}.{a.name}" if _module_file(root, f"{node.module}.{a.name}")
+                     else node.module for a in node.names]
+        for name in names:
+            file = _module_file(root, name) if name.split(".")[0] == "oymb" else None
+            if file is not None and file.name != "__init__.py":
+                found.append(file)
+    return found
+
+
+def notebook_code(root: Path, notebook: str, analyses: tuple[str, ...] = ()) -> list[str]:
+    """The code a notebook job reads: the modules its code cells import and those of its
+    ``analyses``, and, within ``oymb/analysis/``, every module those import in turn (the
+    experiments' modules they import are read, not followed: what trains is in the job's code file)."""
+    cells = json.loads((root / notebook).read_text())["cells"]
+    source = "\n".join("".join(c["source"]) for c in cells if c["cell_type"] == "code")
+    python = "\n".join(line for line in source.splitlines() if not line.lstrip().startswith(("%", "!")))
+    todo = _imports(root, python)
+    todo += [root / "oymb" / "analysis" / f"{a.split('.')[0]}.py" for a in analyses]
+    seen: set[Path] = set()
+    while todo:
+        file = todo.pop()
+        if file in seen:
+            continue
+        seen.add(file)
+        if file.parent == root / "oymb" / "analysis":
+            todo += _imports(root, file.read_text())
+    return sorted(p.relative_to(root).as_posix() for p in seen)
+
+
+def notebook_defaults(root: Path, notebook: str) -> dict:
+    """The papermill parameters a notebook declares, with their defaults (its ``parameters`` cell)."""
+    for cell in json.loads((root / notebook).read_text())["cells"]:
+        if "parameters" in cell.get("metadata", {}).get("tags", []):
+            tree = ast.parse("".join(cell["source"]))
+            return {t.id: ast.literal_eval(n.value) for n in tree.body if isinstance(n, ast.Assign)
+                    for t in n.targets if isinstance(t, ast.Name)}
+    return {}
+
+
+def rules(folder: Path | str = "studies") -> str:
+    """The make rules of every study in ``folder`` (those whose target is not ``reproduce``): its
+    target (train, then render), and its notebook job, whose inputs (the notebook, the study files
+    it reads, the code, the cells) and outputs (its tables and figures) are derived from its header.
+    Uses the Makefile's ``job``, ``code_file``, ``study_data`` and ``PAPER_RESULTS``."""
+    folder = Path(folder)
+    root = folder.resolve().parent
+    headers = {h.name: h for h in study_headers(folder)}
+    out = ["# made by oymb/experiments/studies.py from the headers of studies/*.toml: do not edit"]
+    made = [h for h in headers.values() if h.target != PIPELINE]
+    out.append(f"STUDY_TARGETS := {' '.join(h.target for h in made)}")
+    out.append(".PHONY: $(STUDY_TARGETS)")
+    for h in made:
+        file = f"{folder.as_posix()}/{h.name}.toml"
+        train = "--record" if h.kind == "confirmatory" else "$(STUDY_ARGS)"
+        others = [r for r in h.reads if r != PAPER_RESULTS]
+        inputs = [file, *(f"{folder.as_posix()}/{r}.toml" for r in others),
+                  f"$(call code_file,{h.target},--study {file})",
+                  *notebook_code(root, h.notebook, h.analyses),
+                  f"$(call study_data,{h.record})",
+                  *(f"$(call study_data,{headers[r].record})" for r in others if r in headers),
+                  *(["$(PAPER_RESULTS)"] if PAPER_RESULTS in h.reads else [])]
+        parameters = f"-p root data -p study {file} -p out {h.record}"
+        if notebook_defaults(root, h.notebook).get("prefix", h.prefix) != h.prefix:
+            parameters += f" -p prefix {h.prefix}"
+        out += ["", f"# {h.kind}: {file}, into {h.record}",
+                f"{h.target}: | $(STAMP)",
+                f"\t$(PY) -m oymb study {file} --out {h.record} {train}",
+                f"\t$(MAKE) data/notebooks/{h.prefix}.ipynb",
+                f"$(eval $(call job,data,{h.prefix},{h.notebook},{' '.join(inputs)},{' '.join(h.writes)},"
+                f"{parameters}))"]
+    return "\n".join(out) + "\n"
+
+
+def write_rules(path: Path, folder: Path | str = "studies") -> Path:
+    """``rules(folder)`` at ``path``, rewritten only if it changed (make reads it on every run)."""
+    text = rules(folder)
+    if not path.exists() or path.read_text() != text:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    return path
+
+
+def main(argv: list[str]) -> int:
+    try:
+        if len(argv) == 2 and argv[0] == "rules":
+            print(write_rules(Path(argv[1])))
+            return 0
+        if argv == ["list"]:
+            print(listing(), end="")
+            return 0
+    except StudyHeaderError as e:
+        print(e, file=sys.stderr)
+        return 2
+    print("usage: studies.py rules FILE | studies.py list", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
