@@ -151,6 +151,13 @@ def build_parser() -> Parser:
     s.add_argument("--set", action="append", metavar="KEY=VALUE", dest="overrides",
                    help="a setting for every cell, replacing the file's (VALUE in TOML syntax, e.g. "
                    "--set timesteps=300): to try a big study file on a small budget; repeatable")
+    li = commands.add_parser(
+        "studies", help="list the studies: make target, kind, record, file",
+        description="Every study file in --folder with a [study] header, as a Markdown table: the make "
+        "target that trains it and renders its notebook, its kind (confirmatory, exploratory, pilot), "
+        "its record (data folder), its file and how many earlier cells it retests.")
+    li.add_argument("--folder", type=Path, default=Path("studies"),
+                    help="the study files' folder (default studies/)")
     return parser
 
 
@@ -159,6 +166,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "study":
         return study(parser, args)
+    if args.command == "studies":
+        from oymb.experiments.studies import StudyHeaderError, listing
+
+        try:
+            print(listing(args.folder), end="")
+        except StudyHeaderError as e:
+            parser.error(str(e))
+        return 0
     try:
         config = config_from(args).resolve()
         if args.checkpoint_every <= 0:

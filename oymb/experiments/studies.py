@@ -35,6 +35,12 @@ PIPELINE = "reproduce"
 """A study whose ``target`` is this is rendered by the paper's pipeline (``make reproduce``), which
 has no rule of its own per study."""
 DEFAULT_NOTEBOOK = "notebooks/study.ipynb"
+"""The generic study notebook: the standard analyses of any study (verdicts by the one decision
+rule, the forest of every comparison, epsilon horizon, lambda, "future", time)."""
+STANDARD_ANALYSES = ("study_report.study_tables", "study_report.time_table")
+STANDARD_TABLES = ("verdicts", "epsilon_horizon", "lambda", "future", "time")
+"""What the generic notebook always writes, after its prefix (a study on it that lists no tables
+writes these, and its forest figure)."""
 KEYS = {"kind", "record", "notebook", "target", "prefix", "analyses", "tables", "figures", "reads",
         "retests"}
 OPENING = re.compile(r"^\[study\][ \t]*(#.*)?$")
@@ -167,8 +173,9 @@ def parse_header(path: Path, table: dict, cells: set[str] | None = None) -> Stud
                      "a make target of lower-case letters, digits and dashes")
     prefix = _string(path, "prefix", table.get("prefix", target.replace("-", "_")), STEM,
                      "a name of lower-case letters, digits and underscores")
-    analyses = _strings(path, "analyses", table.get("analyses", []), ANALYSIS,
-                        "a function of oymb.analysis as module.function, e.g. 'why.why_table'")
+    generic = notebook == DEFAULT_NOTEBOOK
+    analyses = _strings(path, "analyses", table.get("analyses", list(STANDARD_ANALYSES) if generic else []),
+                        ANALYSIS, "a function of oymb.analysis as module.function, e.g. 'why.why_table'")
     for named in analyses:
         module, function = ANALYSIS.match(named).groups()
         source = root / "oymb" / "analysis" / f"{module}.py"
@@ -183,8 +190,11 @@ def parse_header(path: Path, table: dict, cells: set[str] | None = None) -> Stud
             raise StudyHeaderError(f"{path}: [study] analyses {named!r}: oymb.analysis.{module} has no "
                                    f"function {function!r}; it has {', '.join(defined)}")
     own = re.compile(rf"^{prefix}(_[a-z0-9_]+)?$")
-    tables = _strings(path, "tables", table.get("tables", []), own, f"{prefix!r} or a name {prefix}_...")
-    figures = _strings(path, "figures", table.get("figures", []), own, f"{prefix!r} or a name {prefix}_...")
+    standard = [f"{prefix}_{t}" for t in STANDARD_TABLES] if generic else []
+    accepted = f"{prefix!r} or a name {prefix}_..."
+    tables = _strings(path, "tables", table.get("tables", standard), own, accepted)
+    forest = [f"{prefix}_forest"] if generic else []
+    figures = _strings(path, "figures", table.get("figures", forest), own, accepted)
     others = sorted(p.stem for p in path.parent.glob("*.toml") if p != path)
     reads = _strings(path, "reads", table.get("reads", []), NAME, "a study's name")
     for name in reads:
@@ -244,6 +254,9 @@ def study_header(path: Path | str) -> StudyHeader:
 
 def study_headers(folder: Path | str = "studies") -> list[StudyHeader]:
     """The header of every study file in ``folder`` that has one, by file name."""
+    if not Path(folder).is_dir():
+        raise StudyHeaderError(f"study folder {str(folder)!r} is not a directory; expected one holding "
+                               "study files, e.g. studies")
     found = [read_header(p)[0] for p in sorted(Path(folder).glob("*.toml"))]
     return [h for h in found if h is not None]
 
@@ -329,10 +342,10 @@ def rules(folder: Path | str = "studies") -> str:
     out.append(f"STUDY_TARGETS := {' '.join(h.target for h in made)}")
     out.append(".PHONY: $(STUDY_TARGETS)")
     for h in made:
-        file = f"{folder.as_posix()}/{h.name}.toml"
+        file = f"{folder.resolve().name}/{h.name}.toml"  # from the repository's root, where make runs
         train = "--record" if h.kind == "confirmatory" else "$(STUDY_ARGS)"
         others = [r for r in h.reads if r != PAPER_RESULTS]
-        inputs = [file, *(f"{folder.as_posix()}/{r}.toml" for r in others),
+        inputs = [file, *(f"{folder.resolve().name}/{r}.toml" for r in others),
                   f"$(call code_file,{h.target},--study {file})",
                   *notebook_code(root, h.notebook, h.analyses),
                   f"$(call study_data,{h.record})",
