@@ -1,79 +1,218 @@
-"""REPORT.md answers first and says what its tables show: every interval it or README.md quotes
-is a row of a table in data/tables/ as that table prints it, and no line outside the provenance
-table tells the project's history."""
+"""REPORT.md, README.md and the study pages say what the findings say: every number, interval,
+verdict and standing they quote is checked against the row it refers to (``report_checks``), the
+findings table is what the code computes from the committed tables, and the rendered parts are
+what the code renders now."""
 
 import re
+import subprocess
 
+import numpy as np
+import pandas as pd
 import pytest
 from committed_helpers import DATA, ROOT
+from report_checks import Checker
 
-NUMBER = r"-?\d[\d.]*(?:e[+-]\d+)?"
-INTERVAL = re.compile(rf"({NUMBER})x? \[({NUMBER}), ({NUMBER})\]")
-"""A quoted estimate with its interval, "1.07x [1.05, 1.09]" or "0.545 [0.524, 0.565]"."""
-PAIR = re.compile(rf"\bHER ({NUMBER}), (?:OYMB|PER) ({NUMBER})\b")
-"""Two quoted means, the baseline's first: "HER 49.6, OYMB 15.6"."""
+from oymb.analysis import findings as findings_module
+from oymb.analysis import pages as pages_module
+
+FILED_AT = "00535da"
+"""The commit at which the findings issue was filed: its REPORT and README held the contradictions
+the checks must find."""
+
+
+@pytest.fixture(scope="module")
+def table() -> pd.DataFrame:
+    return findings_module.findings(DATA, ROOT)
+
+
+@pytest.fixture(scope="module")
+def committed() -> pd.DataFrame:
+    found = pd.read_csv(DATA / "tables" / "findings.csv")
+    text = ["standing", "retested_by", "predicted", "settings"]
+    return found.assign(**{c: found[c].fillna("") for c in text})
+
+
+@pytest.fixture(scope="module")
+def checker(committed) -> Checker:
+    return Checker(committed, DATA / "tables")
+
+
+def report() -> str:
+    return (ROOT / "REPORT.md").read_text()
+
+
+def test_the_findings_table_is_what_the_code_computes_from_every_study(table, committed):
+    assert list(table.columns) == list(committed.columns)
+    assert list(table.key) == list(committed.key)
+    for column in table.columns:
+        if pd.api.types.is_numeric_dtype(committed[column]):
+            np.testing.assert_allclose(
+                table[column].astype(float), committed[column], rtol=1e-9, equal_nan=True, err_msg=column
+            )
+        else:
+            assert list(table[column].fillna("")) == list(committed[column]), column
+    assert set(table.kind) <= set(findings_module.KINDS)
+    exploratory = table[table.kind != "confirmatory"]
+    assert exploratory.standing.str.match(
+        r"confirmed|not replicated|contradicted|retested: |not yet retested"
+    ).all()
+    assert set(table[table.kind == "confirmatory"].standing) <= {"confirmed", "not confirmed", "contradicted"}
+
+
+def test_a_lead_is_retested_only_by_a_later_registered_comparison_of_its_own_settings(table):
+    by_key = table.set_index("key")
+    for row in table[table.retested_by != ""].itertuples():
+        later = by_key.loc[row.retested_by]
+        assert later.kind == "confirmatory" and later.question == row.question
+        assert (later.variant, later.baseline, later.metric) == (row.variant, row.baseline, row.metric)
+    # the second confirmatory study's own planning table names the same retests where it ran the
+    # earlier cell's settings: each is found
+    from oymb.analysis.confirm2 import PLANNED
+
+    for cell, source in PLANNED.items():
+        mine = table[(table.study == "confirm-2") & (table.cell == cell)]
+        earlier = table[(table.study == source.study) & (table.cell == source.cell)]
+        for row in earlier.itertuples():
+            same = mine[
+                (mine.variant == row.variant) & (mine.baseline == row.baseline) & (mine.metric == row.metric)
+            ]
+            if len(same) and not source.proxy and same.question.iloc[0] == row.question:
+                assert row.retested_by == same.key.iloc[-1], row.key
+
+
+def test_the_standing_of_a_retested_lead_follows_its_retest():
+    standing = findings_module.retest_standing
+    assert standing("hurts", "confirmed", "hurts") == "confirmed"
+    assert standing("helps", "not confirmed", "inconclusive") == "not replicated"
+    assert standing("helps", "contradicted", "hurts") == "contradicted"
+    assert standing("helps", "confirmed", "at least as well") == "retested: at least as well"
+    assert standing("inconclusive", "not confirmed", "inconclusive") == "retested: inconclusive"
+    assert findings_module.outcome("does not help", "inconclusive") == "not confirmed"
+    assert findings_module.outcome("at least as well", "helps") == "confirmed"
+
+
+def test_report_blocks_and_study_pages_are_what_the_code_renders(table):
+    text = report()
+    assert findings_module.rendered(text, table) == text, (
+        "python -m oymb.analysis.findings --render REPORT.md"
+    )
+    for name, page in pages_module.pages(DATA, ROOT).items():
+        path = ROOT / "docs" / "studies" / name
+        assert path.exists() and path.read_text() == page, f"python -m oymb.analysis.pages rewrites {name}"
+
+
+def test_the_answer_is_rendered_from_the_findings_one_comparison_per_row(table):
+    lines = report().splitlines()
+    start = lines.index("<!-- findings:answer -->")
+    end = lines.index("<!-- /findings -->", start)
+    rows = [line for line in lines[start + 3 : end]]
+    answer = findings_module.answer(table)
+    assert len(rows) == len(answer) and len(answer) >= 40
+    for line, key in zip(rows, answer.key):
+        assert line.endswith(f"| {key} |") and len(re.findall(r"x \[|no ratio", line)) == 1
+
+
+@pytest.mark.parametrize(
+    "doc", ["REPORT.md", "README.md"] + [f"docs/studies/{p.study}.md" for p in pages_module.PAGES]
+)
+def test_every_number_verdict_and_standing_checks_against_its_row(committed, doc):
+    checker = Checker(committed, DATA / "tables", strict=doc != "README.md")
+    problems = checker.check((ROOT / doc).read_text())
+    assert not problems, "\n".join(map(str, problems[:20]))
+
+
+def test_report_is_short_and_defines_its_terms_before_using_them():
+    text = report()
+    lines = text.splitlines()
+    assert len(lines) <= 500
+    terms = lines.index("## Terms")
+    end = next(i for i in range(terms + 1, len(lines)) if lines[i].startswith("## "))
+    assert end < 80 and lines.index("## The answer") == end
+    defined = "\n".join(lines[terms:end])
+    before = "\n".join(lines[:terms])
+    for term in (
+        "lockstep",
+        "SB3 agent",
+        "the box",
+        "real part",
+        "relabelled part",
+        "lambda",
+        "capped rule",
+        "paper's success rule",
+        "task rule",
+        '"final"',
+        '"future"',
+        "Lead",
+        "gentle LunarLander",
+        "Pinned kernels",
+        "at least as well",
+        "0.9 margin",
+        "decision rule",
+    ):
+        assert term in defined, term
+        assert term.lower() not in before.lower(), f"{term} is used before Terms defines it"
+    assert not re.search(r"\bthe rule\b", text), 'one name per meaning: "the rule" names none'
+
+
 HASH = re.compile(r"\b(?=[0-9a-f]*\d)(?=[0-9a-f]*[a-f])[0-9a-f]{7,40}\b")
-HISTORY = re.compile(r"this round|\brounds\b|session", re.I)
+HISTORY = re.compile(r"\b(earlier|since|made again|first ran|extended|now|this round|rounds|session)\b", re.I)
 
 
-def table_rows() -> list[list[str]]:
-    """Every row of every Markdown table the notebooks wrote, as its cells print."""
-    rows = []
-    for path in sorted((DATA / "tables").glob("*.md")):
-        for line in path.read_text().splitlines()[2:]:
-            rows.append([c.strip() for c in line.strip().strip("|").split("|")])
-    return rows
-
-
-ROWS = table_rows()
-
-
-def shown(values: tuple[str, ...]) -> bool:
-    """Whether some table row prints ``values`` in consecutive columns."""
-    n = len(values)
-    return any(list(values) == row[i:i + n] for row in ROWS for i in range(len(row) - n + 1))
-
-
-def report() -> list[str]:
-    return (ROOT / "REPORT.md").read_text().splitlines()
-
-
-def outside_provenance(lines: list[str]) -> list[tuple[int, str]]:
-    start = lines.index("### Provenance")
-    end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("#")), len(lines))
-    return [(i + 1, line) for i, line in enumerate(lines) if not start <= i < end]
-
-
-def test_the_first_40_lines_hold_the_answer_table_and_what_it_means():
-    lines = report()
-    start = lines.index("## The answer")
-    assert start < 10
-    table = [i for i in range(start, 40) if lines[i].startswith("| ")]
-    assert 3 <= len(table) - 1 <= 15  # the header and at most 15 rows
-    meaning = next(i for i in range(start, 40) if lines[i].startswith("**For someone choosing"))
-    end = next(i for i in range(meaning, len(lines)) if not lines[i].strip())
-    assert end - meaning <= 5 and end < 40
-    assert lines.index("## The paper's five claims") > end
-
-
-@pytest.mark.parametrize("doc", ["REPORT.md", "README.md"])
-def test_every_quoted_interval_and_pair_of_means_is_a_table_row(doc):
-    text = " ".join((ROOT / doc).read_text().split())
-    intervals, pairs = INTERVAL.findall(text), PAIR.findall(text)
-    assert len(intervals) >= (50 if doc == "REPORT.md" else 2)
-    for values in intervals + pairs:
-        assert shown(values), f"{doc} quotes {values}, which no table in data/tables/ prints"
-
-
-def test_no_line_outside_the_provenance_table_names_a_commit_or_tells_history():
-    for number, line in outside_provenance(report()):
+def test_no_line_outside_provenance_names_a_commit_or_tells_history():
+    """Commits are named in the provenance table only; the project's history is told in the study
+    log only."""
+    lines = report().splitlines()
+    provenance, log = lines.index("### Provenance"), lines.index("### Study log")
+    for number, line in enumerate(lines, 1):
+        if provenance < number <= log:
+            continue
         assert not HASH.search(line), f"REPORT.md:{number} names a commit: {line}"
-        assert not HISTORY.search(line), f"REPORT.md:{number} tells history: {line}"
+        if number <= provenance:
+            assert not HISTORY.search(line), f"REPORT.md:{number} tells history: {line}"
 
 
-def test_the_checks_catch_what_they_are_for():
-    assert not shown(("1.16", "0.93", "1.46")) and shown(("1.16", "0.93", "1.45"))
-    assert INTERVAL.findall("OYMB 0.314x [0.161, 0.641], and") == [("0.314", "0.161", "0.641")]
-    assert PAIR.findall("(HER 49.6, OYMB 15.6;") == [("49.6", "15.6")]
-    assert HASH.search("at `8fc6884`") and not HASH.search("a decade of 2000 seeds, ba")
-    assert HISTORY.search("as in rounds 1 and 2") and not HISTORY.search("round(B x lambda)")
+def filed(doc: str) -> str:
+    return subprocess.run(
+        ["git", "show", f"{FILED_AT}:{doc}"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout
+
+
+FILED_CONTRADICTIONS = [
+    ("count", "HER once in 15 runs"),
+    ("range", "1.14x to 91.9x"),
+    ("none decided", "No lambda decides"),
+    ("none decided", 'no comparison against "future" is decided'),
+    ("standing", "The lockstep trainer at SB3's settings is inconclusive on both"),
+    ("standing", "on Robo medium the paper's DQN gains"),
+    ("every", "every part and dose of the box hurts"),
+    ("time", "527 s"),
+    ("percent", "4.3%"),
+    ("number", "0.91 under HER"),
+]
+"""What the findings issue listed as contradicted by a table, as the checks report it in the REPORT
+it was filed against (with README's "35.6x" below). Two of its items are judgements the checks
+cannot make (whether "the PointMazes reached 90%", and which way three sections read one rho):
+they were fixed by hand."""
+
+
+def test_the_checks_find_the_contradictions_the_issue_listed(committed):
+    strict = Checker(committed, DATA / "tables")
+    problems = strict.check(filed("REPORT.md"))
+    for kind, text in FILED_CONTRADICTIONS:
+        assert any(p.kind == kind and text in p.text for p in problems), (kind, text)
+    readme = Checker(committed, DATA / "tables", strict=False).check(filed("README.md"))
+    assert any(p.kind == "superlative" and "35.6x" in p.text for p in readme)
+
+
+def test_the_checks_fail_where_a_number_verdict_or_standing_is_wrong(checker):
+    good = "OYMB hurts on MountainCar, 0.314x [0.161, 0.641] (`confirm/V-mountaincar:oymb/her`)."
+    assert not checker.check(good)
+    assert [p.kind for p in checker.check(good.replace("0.641", "0.642"))] == ["interval"]
+    assert [p.kind for p in checker.check(good.replace("hurts", "helps"))] == ["verdict"]
+    lead = "SB3's DQN hurts on Robo medium, 0.117x [0.0569, 0.231] (`why/X-sb3-robo:oymb/her`)"
+    assert [p.kind for p in checker.check(lead + ".")] == ["standing"]
+    assert not checker.check(lead + " (exploratory, not yet retested).")
+    assert [p.kind for p in checker.check("It helps by 0.3 on MountainCar.")] == ["number"]
+    row = ("| hurts | mountaincar | x | x | 0.314x [0.161, 0.641] | 20 | helps | confirmed | - "
+           "| confirm/V-mountaincar:oymb/her |")
+    assert [p.kind for p in checker.check(row)] == ["standing"]
