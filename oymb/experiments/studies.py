@@ -336,7 +336,7 @@ def rules(folder: Path | str = "studies") -> str:
     Uses the Makefile's ``job``, ``code_file``, ``study_data`` and ``PAPER_RESULTS``."""
     folder = Path(folder)
     root = folder.resolve().parent
-    headers = {h.name: h for h in study_headers(folder)}
+    headers = {h.name: h for h in study_headers(folder)} if folder.is_dir() else {}  # a copy without studies
     out = ["# made by oymb/experiments/studies.py from the headers of studies/*.toml: do not edit"]
     made = [h for h in headers.values() if h.target != PIPELINE]
     out.append(f"STUDY_TARGETS := {' '.join(h.target for h in made)}")
