@@ -38,8 +38,13 @@ for path in spec["outputs"]:
 class Copy:
     """A copy of the Makefile and the sources it hashes, and the make that runs there."""
 
-    def __init__(self, where: Path):
+    def __init__(self, where: Path, of: "Copy | None" = None):
+        """The repository's sources copied to ``where``; or, with ``of``, that copy as it is now,
+        file times kept (make's stamps with them)."""
         self.dir = where
+        if of is not None:
+            shutil.copytree(of.dir, where, symlinks=True, dirs_exist_ok=True)
+            return
         for name in ("oymb", "notebooks"):
             shutil.copytree(REPO / name, where / name, ignore=shutil.ignore_patterns("__pycache__"))
         for name in ("Makefile", "pyproject.toml"):
@@ -74,13 +79,22 @@ class Copy:
                 if p.is_file() and p.suffix != ".stale" and self.dir / "venv" not in p.parents}
 
 
-@pytest.fixture
-def built(tmp_path) -> Copy:
-    copy = Copy(tmp_path)
+@pytest.fixture(scope="module")
+def built_once(tmp_path_factory) -> Copy:
+    """The smoke root built once from a fresh copy: every job runs, and the second make does
+    nothing and says nothing. Each test changes a copy of it (``built``), not this one."""
+    copy = Copy(tmp_path_factory.mktemp("built"))
     out, ran = copy.make()
     assert ran == ALL_JOBS, out
     assert copy.make() == ("", set())  # the second make does nothing and says nothing
     return copy
+
+
+@pytest.fixture
+def built(built_once, tmp_path) -> Copy:
+    """A copy of the built smoke root, as make left it (its file times and stamps too): a make
+    there does nothing until the test changes something."""
+    return Copy(tmp_path, of=built_once)
 
 
 def results(copy: Copy) -> Path:
