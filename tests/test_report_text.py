@@ -213,6 +213,8 @@ def test_the_checks_fail_where_a_number_verdict_or_standing_is_wrong(checker):
     assert [p.kind for p in checker.check(lead + ".")] == ["standing"]
     assert not checker.check(lead + " (exploratory, not yet retested).")
     assert [p.kind for p in checker.check("It helps by 0.3 on MountainCar.")] == ["number"]
-    row = ("| hurts | mountaincar | x | x | 0.314x [0.161, 0.641] | 20 | helps | confirmed | - "
-           "| confirm/V-mountaincar:oymb/her |")
+    row = (
+        "| hurts | mountaincar | x | x | 0.314x [0.161, 0.641] | 20 | helps | confirmed | - "
+        "| confirm/V-mountaincar:oymb/her |"
+    )
     assert [p.kind for p in checker.check(row)] == ["standing"]

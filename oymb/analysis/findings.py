@@ -416,6 +416,7 @@ def open_questions(table: pd.DataFrame) -> pd.DataFrame:
                 "verdict": r.verdict,
                 "estimate [95% CI]": estimate(r),
                 "runs": r.runs,
+                "standing": r.standing,
                 "why open": why,
                 "would close it": close,
                 "key": r.key,
@@ -506,8 +507,13 @@ def tally(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
-BLOCK = re.compile(r"(<!-- findings:(?P<name>[\w:-]+) -->\n).*?(\n<!-- /findings -->)", re.S)
-"""A block of a Markdown file that ``render`` fills: ``<!-- findings:NAME -->`` ... ``<!-- /findings -->``."""
+BLOCK = re.compile(
+    r"^<!-- findings:(?P<name>[\w:-]+) -->\n(?P<body>(?:(?!<!-- findings:|<!-- /findings -->).*\n)*)"
+    r"<!-- /findings -->$",
+    re.M,
+)
+"""A block of a Markdown file that ``render`` fills: the lines between ``<!-- findings:NAME -->`` and
+``<!-- /findings -->``, each marker a line of its own (an empty block is two lines)."""
 
 
 def block(table: pd.DataFrame, name: str) -> str:
@@ -532,7 +538,10 @@ def block(table: pd.DataFrame, name: str) -> str:
 
 def rendered(text: str, table: pd.DataFrame) -> str:
     """``text`` with every findings block filled from ``table``."""
-    return BLOCK.sub(lambda m: m.group(1) + block(table, m.group("name")) + m.group(3), text)
+    return BLOCK.sub(
+        lambda m: f"<!-- findings:{m.group('name')} -->\n{block(table, m.group('name'))}\n<!-- /findings -->",
+        text,
+    )
 
 
 def main(argv: list[str] | None = None) -> None:
