@@ -152,6 +152,8 @@ def test_report_is_short_and_defines_its_terms_before_using_them():
         assert term in defined, term
         assert term.lower() not in before.lower(), f"{term} is used before Terms defines it"
     assert not re.search(r"\bthe rule\b", text), 'one name per meaning: "the rule" names none'
+    reader = next(i for i, line in enumerate(lines) if line.startswith("**For someone choosing"))
+    assert lines.index("", reader) - reader <= 5 and reader < lines.index("## The paper's five claims")
 
 
 HASH = re.compile(r"\b(?=[0-9a-f]*\d)(?=[0-9a-f]*[a-f])[0-9a-f]{7,40}\b")
