@@ -65,19 +65,30 @@ def test_a_lead_is_retested_only_by_a_later_registered_comparison_of_its_own_set
         later = by_key.loc[row.retested_by]
         assert later.kind == "confirmatory" and later.question == row.question
         assert (later.variant, later.baseline, later.metric) == (row.variant, row.baseline, row.metric)
-    # the second confirmatory study's own planning table names the same retests where it ran the
-    # earlier cell's settings: each is found
-    from oymb.analysis.confirm2 import PLANNED
+    # what a registered study's header says it retests is found, wherever it ran the earlier
+    # cell's own settings on the same variants (not a cell planned from a stand-in, nor a
+    # prediction on a setting that never ran)
+    from oymb.experiments.studies import study_headers
 
-    for cell, source in PLANNED.items():
-        mine = table[(table.study == "confirm-2") & (table.cell == cell)]
-        earlier = table[(table.study == source.study) & (table.cell == source.cell)]
-        for row in earlier.itertuples():
-            same = mine[
-                (mine.variant == row.variant) & (mine.baseline == row.baseline) & (mine.metric == row.metric)
-            ]
-            if len(same) and not source.proxy and same.question.iloc[0] == row.question:
-                assert row.retested_by == same.key.iloc[-1], row.key
+    declared = 0
+    for header in study_headers(ROOT / "studies"):
+        for cell, source in header.retests.items():
+            study, earlier_cell = source.split("/", 1)
+            mine = table[(table.study == header.name) & (table.cell == cell)]
+            for row in table[(table.study == study) & (table.cell == earlier_cell)].itertuples():
+                same = mine[
+                    (mine.variant == row.variant)
+                    & (mine.baseline == row.baseline)
+                    & (mine.metric == row.metric)
+                    & (mine.question == row.question)
+                ]
+                if len(same):
+                    declared += 1
+                    assert (
+                        row.retested_by == same.key.iloc[-1]
+                        or by_key.loc[row.retested_by].order > same.order.iloc[-1]
+                    ), row.key
+    assert declared >= 10
 
 
 def test_the_standing_of_a_retested_lead_follows_its_retest():
@@ -113,7 +124,7 @@ def test_the_answer_is_rendered_from_the_findings_one_comparison_per_row(table):
 
 
 @pytest.mark.parametrize(
-    "doc", ["REPORT.md", "README.md"] + [f"docs/studies/{p.study}.md" for p in pages_module.PAGES]
+    "doc", ["REPORT.md", "README.md"] + [f"docs/studies/{p.study}.md" for p in pages_module.study_pages(ROOT)]
 )
 def test_every_number_verdict_and_standing_checks_against_its_row(committed, doc):
     checker = Checker(committed, DATA / "tables", strict=doc != "README.md")

@@ -42,40 +42,53 @@ class Source:
     tables: tuple[str, ...]
 
 
-SOURCES = (
-    Source("paper", "paper-scale", None, ("results",)),
-    Source("sb3", "exploratory", "studies/sb3.toml", ("sb3_bitflip",)),
-    Source(
-        "beyond",
-        "exploratory",
-        "studies/beyond.toml",
-        ("study_verdicts", "study_lambda", "study_future", "study_epsilon_horizon"),
-    ),
-    Source("fidelity", "exploratory", "studies/fidelity.toml", ("fidelity_verdicts",)),
-    Source("confirm", "confirmatory", "studies/confirm.toml", ("confirm_verdicts",)),
-    Source("why", "exploratory", "studies/why.toml", ("why_verdicts",)),
-    Source("why-rule", "exploratory", "studies/why-rule.toml", ("why_rule_verdicts",)),
-    Source("zoo", "exploratory", "studies/zoo.toml", ("zoo_comparison",)),
-    Source("confirm-2", "confirmatory", "studies/confirm-2.toml", ("confirm_2_verdicts",)),
-    Source("zoo-compare", "exploratory", "studies/zoo-compare.toml", ("zoo_compare_comparison",)),
-    Source("zoo-umaze", "exploratory", "studies/zoo-umaze.toml", ("zoo_umaze_comparison",)),
-)
-"""Every study with comparisons, in the order they were registered (the pilots compare nothing)."""
-
-RETESTS = {
-    "confirm": {
-        "R-lunarlander-gentle": "beyond/A-lunarlander-gentle",
-        "R-robo-medium-lam-0.75": "beyond/C-robo-medium-lam-0.75",
-        "R-robo-hard-lam-0.05": "beyond/C-robo-hard-lam-0.05",
-        "N-bitflip-15-final": "sb3/sb3-bitflip-15-final",
-        "N-bitflip-15-future": "sb3/sb3-bitflip-15-future",
-    },
+VERDICTS_TABLES = {
+    "beyond": ("study_verdicts", "study_lambda", "study_future", "study_epsilon_horizon"),
+    "sb3": ("sb3_bitflip",),
 }
-"""What the first confirmatory study retests, as its file says (its replication cells are "the
-exploratory study's three findings, its settings exactly"; its 15-bit difficulty cells run
-studies/sb3.toml's cells at their settings). The second's is its planning table
-(``oymb.analysis.confirm2.PLANNED``): the cells it planned from an earlier cell of its own
-settings, not from a stand-in (``proxy``) or as a prediction on a setting that never ran."""
+"""Which of a study's tables (its header's ``tables``) hold its own judged comparisons, where that
+is not the one table ``<prefix>_verdicts`` or ``<prefix>_comparison``: the others restate those
+rows beside what they read (the why-study's family tables) or judge nothing."""
+
+PAPER = Source("paper", "paper-scale", None, ("results",))
+"""The paper-scale reproduction: no study file; its five tasks' comparisons are ``results``."""
+
+
+def committed_at(path: Path) -> int:
+    """When ``path`` was first committed (seconds since the epoch), so that studies stand in the
+    order they were fixed; 0 outside a git checkout."""
+    import subprocess
+
+    found = subprocess.run(
+        ["git", "log", "--diff-filter=A", "--format=%ct", "--", path.name],
+        cwd=path.parent,
+        capture_output=True,
+        text=True,
+    ).stdout.split()
+    return int(found[-1]) if found else 0
+
+
+def sources(repository: Path | str = ".") -> tuple[Source, ...]:
+    """Every study with comparisons, from its header (``oymb.experiments.studies``: its kind), in
+    the order the study files were committed, after the paper-scale reproduction."""
+    from oymb.experiments.studies import study_headers
+
+    repository = Path(repository)
+    found = []
+    for header in study_headers(repository / "studies"):
+        own = VERDICTS_TABLES.get(header.name) or tuple(
+            t for t in header.tables if t in (f"{header.prefix}_verdicts", f"{header.prefix}_comparison")
+        )
+        if own:
+            found.append(
+                (
+                    committed_at(header.path),
+                    header.name,
+                    Source(header.name, header.kind, str(header.path.relative_to(repository)), own),
+                )
+            )
+    return (PAPER, *(source for *_, source in sorted(found, key=lambda f: f[:2])))
+
 
 PREDICTED = {
     ("confirm", "per", "her"): "does not help",
@@ -232,18 +245,6 @@ def outcome(predicted: str, verdict: str) -> str:
     return "contradicted" if verdict == opposite else "not confirmed"
 
 
-def _retests() -> dict[str, dict[str, str]]:
-    """Each registered study's cells that retest an earlier cell: ``{study: {cell: "study/cell"}}``."""
-    from oymb.analysis.confirm2 import PLANNED
-
-    second = {
-        cell: f"{s.study}/{s.cell}"
-        for cell, s in PLANNED.items()
-        if not s.proxy and not cell.startswith("P-")
-    }
-    return {**RETESTS, "confirm-2": second}
-
-
 def _predicted(row: pd.Series) -> str:
     if row.study == "confirm-2":
         from oymb.analysis.confirm2 import PREDICTED as SECOND
@@ -255,9 +256,10 @@ def _predicted(row: pd.Series) -> str:
 
 
 def findings(data: Path | str = "data", repository: Path | str = ".") -> pd.DataFrame:
-    """Every study's comparisons (``SOURCES``) with their standing (module docstring)."""
+    """Every study's comparisons (``sources``) with their standing (module docstring)."""
     data, repository = Path(data), Path(repository)
-    table = pd.concat([_rows(s, data, repository) for s in SOURCES], ignore_index=True)
+    studies = sources(repository)
+    table = pd.concat([_rows(s, data, repository) for s in studies], ignore_index=True)
     table["key"] = [_key(r) for r in table.itertuples()]
     # a study's later table may judge a cell again on part of its runs (the exploratory study's
     # "future" family reuses its 20-run arms): that row's key names its table
@@ -274,7 +276,8 @@ def findings(data: Path | str = "data", repository: Path | str = ".") -> pd.Data
         outcome(p, v) for p, v in zip(table.predicted[registered], table.verdict[registered])
     ]
     table["retested_by"] = ""
-    order = {source.study: i for i, source in enumerate(SOURCES)}
+    order = {source.study: i for i, source in enumerate(studies)}
+    table["order"] = table.study.map(order)
     for i, r in table[~registered].iterrows():
         same = table[
             registered
@@ -290,7 +293,7 @@ def findings(data: Path | str = "data", repository: Path | str = ".") -> pd.Data
             table.loc[i, "standing"] = retest_standing(r.verdict, latest.standing, latest.verdict)
         else:
             table.loc[i, "standing"] = "not yet retested"
-    return table[COLUMNS + ["table", "question"]]
+    return table[COLUMNS + ["table", "question", "order"]]
 
 
 def retest_standing(lead: str, outcome: str, verdict: str) -> str:
@@ -376,8 +379,7 @@ def answer(table: pd.DataFrame) -> pd.DataFrame:
 def questions(table: pd.DataFrame) -> pd.DataFrame:
     """One row per question (a cell's settings, its variants and metric: ``signature``) with the
     latest registered comparison that asked it, else its latest lead."""
-    order = {source.study: i for i, source in enumerate(SOURCES)}
-    ranked = table.assign(_r=table.study.map(order) + (table.kind == "confirmatory") * len(SOURCES))
+    ranked = table.assign(_r=table.order + (table.kind == "confirmatory") * (table.order.max() + 1))
     ranked = ranked.sort_values("_r", kind="stable")
     return (
         ranked.groupby(["question", "variant", "baseline", "metric"], sort=False).tail(1).drop(columns="_r")

@@ -23,159 +23,76 @@ from oymb.analysis.report import to_markdown
 
 @dataclass(frozen=True)
 class Page:
-    """A study's page: its title, kind, study file (None for the paper-scale reproduction), the
-    prefix of the tables and figures its notebook writes and the notebooks that wrote them."""
+    """A study's page: its name, title, kind, study file (None for the paper-scale reproduction),
+    the tables and figures its notebook writes and the notebooks that wrote them."""
 
     study: str
     title: str
     kind: str
     file: str | None
-    prefix: tuple[str, ...]
+    tables: tuple[str, ...]
+    figures: tuple[str, ...]
     notebooks: tuple[str, ...]
 
 
-PAGES = (
-    Page(
-        "paper",
-        "The paper-scale reproduction",
-        "paper-scale",
-        None,
-        ("results", "table1_", "table2_", "figure1", "figure3_", "figure4_", "robo_maze"),
-        (
-            "report",
-            "figure1",
-            "robo",
-            "task-lunarlander",
-            "task-mountaincar",
-            "task-robo-easy",
-            "task-robo-medium",
-            "task-robo-hard",
-        ),
+PAPER = Page(
+    "paper",
+    "The paper-scale reproduction",
+    "paper-scale",
+    None,
+    ("results", "table1_lidar", "table2_hyperparameters"),
+    (
+        "figure1",
+        "figure3_lunarlander",
+        "figure3_mountaincar",
+        "figure4_robo-easy",
+        "figure4_robo-medium",
+        "figure4_robo-hard",
+        "robo_maze",
     ),
-    Page(
-        "confirm",
-        "The first confirmatory study",
-        "confirmatory",
-        "studies/confirm.toml",
-        ("confirm_",),
-        ("confirm",),
-    ),
-    Page(
-        "sb3",
-        "OYMB in Stable-Baselines3 (15-bit BitFlipping)",
-        "exploratory",
-        "studies/sb3.toml",
-        ("sb3_",),
-        ("sb3",),
-    ),
-    Page(
-        "beyond",
-        "Beyond the paper: tasks, lambda, HER's strategy and exploration",
-        "exploratory",
-        "studies/beyond.toml",
-        ("study_",),
-        ("study",),
-    ),
-    Page(
-        "fidelity",
-        "The paper's success rule at study scale",
-        "exploratory",
-        "studies/fidelity.toml",
-        ("fidelity_",),
-        ("fidelity",),
-    ),
-    Page(
-        "why-pilot",
-        "When and why: the pilot",
-        "pilot",
-        "studies/why-pilot.toml",
-        ("why_pilot",),
-        ("why_pilot",),
-    ),
-    Page(
-        "why",
-        "When and why OYMB helps",
-        "exploratory",
-        "studies/why.toml",
-        (
-            "why_verdicts",
-            "why_crossing",
-            "why_settings",
-            "why_mountaincar",
-            "why_gains",
-            "why_ordering",
-            "why_leads",
-            "why_cost",
-            "why_gain",
-        ),
-        ("why",),
-    ),
-    Page(
-        "why-rule",
-        "A rule for lambda (the capped rule)",
-        "exploratory",
-        "studies/why-rule.toml",
-        ("why_rule_",),
-        ("why_rule",),
-    ),
-    Page(
-        "zoo",
-        "rl-baselines3-zoo's FetchReach reproduced",
-        "exploratory",
-        "studies/zoo.toml",
-        ("zoo_runs", "zoo_summary", "zoo_comparison", "zoo_time", "zoo_evaluations"),
-        ("zoo",),
-    ),
-    Page(
-        "zoo-maze-pilot",
-        "The zoo's second task: the maze pilot",
-        "pilot",
-        "studies/zoo-maze-pilot.toml",
-        ("zoo_maze_pilot_",),
-        ("zoo_maze_pilot",),
-    ),
-    Page(
-        "zoo-task-pilot",
-        "The zoo's second task: two more candidates",
-        "pilot",
-        "studies/zoo-task-pilot.toml",
-        ("zoo_task_pilot_",),
-        ("zoo_task_pilot",),
-    ),
-    Page(
-        "zoo-continuing-pilot",
-        "The zoo's second task: the mazes without the end at the goal",
-        "pilot",
-        "studies/zoo-continuing-pilot.toml",
-        ("zoo_continuing_pilot_",),
-        ("zoo_continuing_pilot",),
-    ),
-    Page(
-        "confirm-2",
-        "The second confirmatory study",
-        "confirmatory",
-        "studies/confirm-2.toml",
-        ("confirm_2_",),
-        ("confirm_2",),
-    ),
-    Page(
-        "zoo-compare",
-        "OYMB against HER at the zoo's TQC FetchReach entry",
-        "exploratory",
-        "studies/zoo-compare.toml",
-        ("zoo_compare_",),
-        ("zoo_compare",),
-    ),
-    Page(
-        "zoo-umaze",
-        "OYMB against HER on PointMaze UMaze",
-        "exploratory",
-        "studies/zoo-umaze.toml",
-        ("zoo_umaze_",),
-        ("zoo_umaze",),
+    (
+        "report",
+        "figure1",
+        "robo",
+        "task-lunarlander",
+        "task-mountaincar",
+        "task-robo-easy",
+        "task-robo-medium",
+        "task-robo-hard",
     ),
 )
-"""Every study with a page, in the order it was registered."""
+"""The paper-scale reproduction, which has no study file: what ``make reproduce`` writes."""
+
+
+def title(path: Path) -> str:
+    """A study's title: its file's opening sentence, up to its first colon or parenthesis (after
+    the colon where the sentence opens with its kind)."""
+    first = opening_comment(path).lstrip("# ").split("\n")[0].split("(")[0]
+    head, _, rest = first.partition(":")
+    named = rest if head.strip().lower() in ("exploratory", "confirmatory", "pilot") else head
+    named = named.strip().rstrip(".")
+    return named[:1].upper() + named[1:] if named else path.stem
+
+
+def study_pages(repository: Path | str = ".") -> tuple[Page, ...]:
+    """Every study's page, from its header (``oymb.experiments.studies``), after the paper-scale one."""
+    from oymb.experiments.studies import study_headers
+
+    return (
+        PAPER,
+        *(
+            Page(
+                h.name,
+                title(h.path),
+                h.kind,
+                str(h.path.relative_to(Path(repository))),
+                h.tables,
+                h.figures,
+                (h.prefix,),
+            )
+            for h in study_headers(Path(repository) / "studies")
+        ),
+    )
 
 
 def opening_comment(path: Path) -> str:
@@ -189,17 +106,6 @@ def opening_comment(path: Path) -> str:
         elif started:
             break
     return "\n".join(lines)
-
-
-def owner(name: str) -> Page | None:
-    """The page a table or figure stem belongs to: the one with the longest prefix it starts with
-    (``why_rule_verdicts`` is the rule study's, not the why-study's), or None (the findings')."""
-    found = [(len(p), i) for i, spec in enumerate(PAGES) for p in spec.prefix if name.startswith(p)]
-    return PAGES[max(found)[1]] if found else None
-
-
-def _mine(name: str, page: Page) -> bool:
-    return owner(name) is page
 
 
 def page(spec: Page, table: pd.DataFrame, root: Path, repository: Path) -> str:
@@ -230,12 +136,14 @@ def page(spec: Page, table: pd.DataFrame, root: Path, repository: Path) -> str:
     rows = study_table(table, spec.study)
     if len(rows):
         parts += ["## Its comparisons", "", to_markdown(rows).rstrip("\n"), ""]
-    tables = sorted(p for p in (root / "tables").glob("*.md") if _mine(p.stem, spec))
+    tables = [root / "tables" / f"{t}.md" for t in spec.tables if (root / "tables" / f"{t}.md").exists()]
     if tables:
         parts += ["## Its tables", ""]
         for path in tables:
             parts += [f"`{path.stem}`", "", path.read_text().rstrip("\n"), ""]
-    figures = sorted(p for p in (root / "figures").glob("*.png") if _mine(p.stem, spec))
+    figures = [
+        root / "figures" / f"{f}.png" for f in spec.figures if (root / "figures" / f"{f}.png").exists()
+    ]
     if figures:
         parts += ["## Its figures", ""]
         parts += [f"![{p.stem}]({up}{root.name}/figures/{p.name})" for p in figures] + [""]
@@ -254,7 +162,7 @@ def pages(root: Path | str = "data", repository: Path | str = ".") -> dict[str, 
     """Every page's file name and text."""
     root, repository = Path(root), Path(repository)
     table = findings(root, repository)
-    return {f"{spec.study}.md": page(spec, table, root, repository) for spec in PAGES}
+    return {f"{spec.study}.md": page(spec, table, root, repository) for spec in study_pages(repository)}
 
 
 def main(argv: list[str] | None = None) -> int:
