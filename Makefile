@@ -35,7 +35,7 @@ SB3_SOURCES := oymb/integrations/sb3.py oymb/integrations/sb3_pools.py oymb/core
 	oymb/core/checks.py oymb/core/box.py oymb/core/registry.py oymb/experiments/sb3_runner.py oymb/kernels.py \
 	oymb/envs/tasks.py oymb/envs/bitflip.py oymb/envs/goal_envs.py oymb/envs/robo.py
 
-.PHONY: setup test lint pytest smoke reproduce bench clean-smoke
+.PHONY: setup test lint pytest smoke reproduce findings bench clean-smoke
 .DELETE_ON_ERROR:
 
 # torch through pip, which reads this machine's pip settings (here a CPU build on disk, where uv
@@ -140,7 +140,23 @@ $(eval $(call pipeline,data,$(DATA_TASK_ARGS),$(DATA_TASK_ARGS),$(DATA_SB3_ARGS)
 $(eval $(call pipeline,build/smoke,$(SMOKE_TASK_ARGS),$(SMOKE_FIGURE1_ARGS),$(SMOKE_SB3_ARGS),$(SMOKE_SB3_CELLS),\
 	$(SMOKE_SB3_AFTER)))
 
-reproduce: data/all
+reproduce: data/all findings
+
+# what the project knows (REPORT.md, "The answer"): data/tables/findings.{csv,md} from every
+# study's verdict tables, REPORT.md's rendered tables and the study pages (docs/studies/), a job
+# decided by content as the notebooks are: it reruns when a table, a study file, REPORT.md or its
+# code changed
+FINDINGS_READS = $(filter-out data/tables/findings.csv,$(wildcard data/tables/*.csv)) $(wildcard studies/*.toml) \
+	oymb/analysis/findings.py oymb/analysis/pages.py oymb/analysis/report.py oymb/analysis/why.py \
+	oymb/analysis/confirm2.py oymb/experiments/studies.py oymb/experiments/study.py
+data/.make/findings.stale: FORCE
+	+@$(FRESH) check $@ --inputs $(FINDINGS_READS) --outputs data/tables/findings.csv data/tables/findings.md \
+		REPORT.md $(wildcard docs/studies/*.md) --
+data/tables/findings.csv: data/.make/findings.stale | $(STAMP)
+	$(PY) -m oymb.analysis.findings --root data --render REPORT.md
+	$(PY) -m oymb.analysis.pages --root data --out docs/studies
+	@$(FRESH) record data/.make/findings.stale
+findings: data/tables/findings.csv
 smoke: build/smoke/all build/smoke/notebooks/study.ipynb build/smoke/fetch-cluster/.done
 
 # studies beyond the paper (README, "Running a study on a cluster"): every cell of a study
