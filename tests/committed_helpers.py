@@ -33,14 +33,15 @@ def assert_same_table(committed: pd.DataFrame, recomputed: pd.DataFrame, name: s
 
 
 def assert_report_shows(tables: tuple[str, ...], figures: tuple[str, ...] = ()) -> None:
-    """REPORT.md holds each data/tables/<name>.md verbatim and links each data/figures/<name>.png,
-    which exists."""
-    report = (ROOT / "REPORT.md").read_text()
+    """REPORT.md or a study's page (docs/studies/, written by ``oymb.analysis.pages``) holds each
+    data/tables/<name>.md verbatim and links each data/figures/<name>.png, which exists."""
+    pages = sorted((ROOT / "docs" / "studies").glob("*.md"))
+    shown = "\n".join(p.read_text() for p in [ROOT / "REPORT.md", *pages])
     for name in tables:
-        assert (DATA / "tables" / f"{name}.md").read_text().strip() in report, \
-            f"REPORT.md does not show data/tables/{name}.md as it is"
+        assert (DATA / "tables" / f"{name}.md").read_text().strip() in shown, \
+            f"neither REPORT.md nor a study page shows data/tables/{name}.md as it is"
     for name in figures:
-        assert f"(data/figures/{name}.png)" in report and (DATA / "figures" / f"{name}.png").exists(), name
+        assert f"data/figures/{name}.png)" in shown and (DATA / "figures" / f"{name}.png").exists(), name
 
 
 def git(*args: str) -> str:
