@@ -203,3 +203,26 @@ def test_against_an_unknown_reference_cell_says_which_cells_there_are():
     rows = pd.DataFrame({"cell": ["x"], "variant": ["oymb"], "baseline": ["her"]})
     with pytest.raises(ValueError, match=r"unknown reference cell 'nope'; expected one of x, y$"):
         against(rows, {"x": (None, None), "y": (None, None)}, "nope")
+
+
+def test_each_committed_notebook_record_is_the_job_its_header_derives():
+    """The freshness record of every study's notebook lists what its header makes the job read and
+    write: a header edit that would make the committed notebook stale fails here, not in a clone."""
+    from oymb.experiments.studies import PIPELINE, notebook_job
+
+    headers = {h.name: h for h in study_headers(STUDIES)}
+    for h in headers.values():
+        if h.target == PIPELINE:
+            continue
+        job = notebook_job(h, headers)
+        record = json.loads((ROOT / "data" / ".make" / f"{job.name}.json").read_text())
+        assert record["parameters"] == list(job.parameters), h.name
+        writes = {f"data/notebooks/{job.name}.ipynb", *(f"data/{p}" for p in job.outputs)}
+        assert set(record["outputs"]) == writes, h.name
+        read = set(record["inputs"])
+        named = {job.notebook, *job.sources, f"build/code/{job.code_file}.txt"}
+        assert named <= read, (h.name, named - read)
+        folders = [*job.data, *(["data/results"] * job.results)]
+        rest = read - named
+        assert all(any(p.startswith(f"{f}/") for f in folders) for p in rest), (h.name, rest)
+        assert all(any(p.startswith(f"{f}/") for p in rest) for f in folders), h.name

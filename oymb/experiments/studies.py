@@ -329,37 +329,71 @@ def notebook_defaults(root: Path, notebook: str) -> dict:
     return {}
 
 
+@dataclass(frozen=True)
+class NotebookJob:
+    """A study's notebook job, as its header gives it (paths from the repository's root)."""
+
+    name: str
+    """Its record, ``data/.make/<name>.json``, and its notebook, ``data/notebooks/<name>.ipynb``."""
+    notebook: str
+    sources: tuple[str, ...]
+    """The files it reads but the cells: the study files and the code its notebook runs."""
+    code_file: str
+    """The target whose code file (``build/code/<code_file>.txt``) lists the study's training code."""
+    data: tuple[str, ...]
+    """The folders whose cells it reads: its record's, then those of the studies it reads."""
+    results: bool
+    """Whether it reads the paper-scale results."""
+    outputs: tuple[str, ...]
+    """What it writes under the data root."""
+    parameters: tuple[str, ...]
+
+
+def notebook_job(header: StudyHeader, headers: dict[str, StudyHeader]) -> NotebookJob:
+    """The notebook job of study ``header`` (``headers``: every study beside it, by name):
+    ``StudyHeaderError`` where it reads a study that has no header (its record unknown)."""
+    folder = header.path.resolve().parent
+    root = folder.parent
+    file = f"{folder.name}/{header.name}.toml"  # from the repository's root, where make runs
+    others = [r for r in header.reads if r != PAPER_RESULTS]
+    for name in others:
+        if name not in headers:
+            raise StudyHeaderError(f"{header.path}: [study] reads {name!r}, whose file has no [study] header "
+                                   f"(no record to read); expected one of {', '.join(sorted(headers))}")
+    parameters = ["-p", "root", "data", "-p", "study", file, "-p", "out", header.record]
+    if notebook_defaults(root, header.notebook).get("prefix", header.prefix) != header.prefix:
+        parameters += ["-p", "prefix", header.prefix]
+    return NotebookJob(header.prefix, header.notebook,
+                       (file, *(f"{folder.name}/{r}.toml" for r in others),
+                        *notebook_code(root, header.notebook, header.analyses)),
+                       header.target, (header.record, *(headers[r].record for r in others)),
+                       PAPER_RESULTS in header.reads, tuple(header.writes), tuple(parameters))
+
+
 def rules(folder: Path | str = "studies") -> str:
     """The make rules of every study in ``folder`` (those whose target is not ``reproduce``): its
-    target (train, then render), and its notebook job, whose inputs (the notebook, the study files
-    it reads, the code, the cells) and outputs (its tables and figures) are derived from its header.
-    Uses the Makefile's ``job``, ``code_file``, ``study_data`` and ``PAPER_RESULTS``."""
+    target (train, then render), and its notebook job (``notebook_job``), whose inputs (the
+    notebook, the study files it reads, the code, the cells) and outputs (its tables and figures)
+    are derived from its header. Uses the Makefile's ``job``, ``code_file``, ``study_data`` and
+    ``PAPER_RESULTS``."""
     folder = Path(folder)
-    root = folder.resolve().parent
     headers = {h.name: h for h in study_headers(folder)} if folder.is_dir() else {}  # a copy without studies
     out = ["# made by oymb/experiments/studies.py from the headers of studies/*.toml: do not edit"]
     made = [h for h in headers.values() if h.target != PIPELINE]
     out.append(f"STUDY_TARGETS := {' '.join(h.target for h in made)}")
     out.append(".PHONY: $(STUDY_TARGETS)")
     for h in made:
-        file = f"{folder.resolve().name}/{h.name}.toml"  # from the repository's root, where make runs
+        job = notebook_job(h, headers)
+        file = job.sources[0]
         train = "--record" if h.kind == "confirmatory" else "$(STUDY_ARGS)"
-        others = [r for r in h.reads if r != PAPER_RESULTS]
-        inputs = [file, *(f"{folder.resolve().name}/{r}.toml" for r in others),
-                  f"$(call code_file,{h.target},--study {file})",
-                  *notebook_code(root, h.notebook, h.analyses),
-                  f"$(call study_data,{h.record})",
-                  *(f"$(call study_data,{headers[r].record})" for r in others if r in headers),
-                  *(["$(PAPER_RESULTS)"] if PAPER_RESULTS in h.reads else [])]
-        parameters = f"-p root data -p study {file} -p out {h.record}"
-        if notebook_defaults(root, h.notebook).get("prefix", h.prefix) != h.prefix:
-            parameters += f" -p prefix {h.prefix}"
+        inputs = [file, *job.sources[1:], f"$(call code_file,{job.code_file},--study {file})",
+                  *(f"$(call study_data,{d})" for d in job.data), *(["$(PAPER_RESULTS)"] * job.results)]
         out += ["", f"# {h.kind}: {file}, into {h.record}",
                 f"{h.target}: | $(STAMP)",
                 f"\t$(PY) -m oymb study {file} --out {h.record} {train}",
-                f"\t$(MAKE) data/notebooks/{h.prefix}.ipynb",
-                f"$(eval $(call job,data,{h.prefix},{h.notebook},{' '.join(inputs)},{' '.join(h.writes)},"
-                f"{parameters}))"]
+                f"\t$(MAKE) data/notebooks/{job.name}.ipynb",
+                f"$(eval $(call job,data,{job.name},{job.notebook},{' '.join(inputs)},"
+                f"{' '.join(job.outputs)},{' '.join(job.parameters)}))"]
     return "\n".join(out) + "\n"
 
 
