@@ -112,6 +112,15 @@ def test_report_blocks_and_study_pages_are_what_the_code_renders(table):
         assert path.exists() and path.read_text() == page, f"python -m oymb.analysis.pages rewrites {name}"
 
 
+def test_make_findings_has_nothing_to_do_in_a_checkout():
+    """The findings job's committed record matches the tables, study files, REPORT.md and pages as
+    they are: a fresh clone's ``make reproduce`` renders nothing (run ``make findings`` after editing
+    REPORT.md and commit its record)."""
+    found = subprocess.run(["make", "-n", "-s", "findings"], cwd=ROOT, capture_output=True, text=True)
+    assert found.returncode == 0, found.stderr
+    assert "oymb.analysis.findings" not in found.stdout, found.stdout + found.stderr
+
+
 def test_the_answer_is_rendered_from_the_findings_one_comparison_per_row(table):
     lines = report().splitlines()
     start = lines.index("<!-- findings:answer -->")
