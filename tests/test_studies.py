@@ -226,3 +226,16 @@ def test_each_committed_notebook_record_is_the_job_its_header_derives():
         rest = read - named
         assert all(any(p.startswith(f"{f}/") for f in folders) for p in rest), (h.name, rest)
         assert all(any(p.startswith(f"{f}/") for p in rest) for f in folders), h.name
+
+
+def test_a_new_study_with_hypotheses_on_the_generic_notebook_judges_them(tmp_path):
+    body = BODY + '[cells.b]\ntask = "bitflip-8"\nruns = 2\nlam = 0.5\nlam_limit = 0.5\n' \
+        '[hypotheses.h]\nfamily = "f"\ntext = "t"\ncells = ["a", "b"]\ncompare = [["oymb", "her"]]\n'
+    path = headed(tmp_path, '[study]\nkind = "exploratory"\nrecord = "data/new"\n', body)
+    (tmp_path / "oymb" / "analysis" / "confirm_report.py").write_text(
+        (ROOT / "oymb" / "analysis" / "confirm_report.py").read_text())
+    h = study_header(path)
+    assert "tables/new_hypotheses.csv" in h.writes and "confirm_report.hypothesis_table" in h.analyses
+    bare = headed(tmp_path / "bare", '[study]\nkind = "pilot"\nrecord = "data/new"\n')
+    assert "confirm_report.hypothesis_table" not in study_header(bare).analyses
+    assert "tables/new_hypotheses.csv" not in study_header(bare).writes

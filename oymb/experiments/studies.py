@@ -40,7 +40,9 @@ rule, the forest of every comparison, epsilon horizon, lambda, "future", time)."
 STANDARD_ANALYSES = ("study_report.study_tables", "study_report.time_table")
 STANDARD_TABLES = ("verdicts", "epsilon_horizon", "lambda", "future", "time")
 """What the generic notebook always writes, after its prefix (a study on it that lists no tables
-writes these, and its forest figure)."""
+writes these, and its forest figure); with ``[hypotheses]`` also ``<prefix>_hypotheses``, judged
+by ``HYPOTHESES``."""
+HYPOTHESES = "confirm_report.hypothesis_table"
 KEYS = {"kind", "record", "notebook", "target", "prefix", "analyses", "tables", "figures", "reads",
         "retests"}
 OPENING = re.compile(r"^\[study\][ \t]*(#.*)?$")
@@ -142,9 +144,10 @@ def analysis_functions(module_file: Path) -> list[str]:
     return [n.name for n in tree.body if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef)]
 
 
-def parse_header(path: Path, table: dict, cells: set[str] | None = None) -> StudyHeader:
+def parse_header(path: Path, table: dict, cells: set[str] | None = None, judged: bool = False) -> StudyHeader:
     """The header of study file ``path`` from its ``[study]`` table; ``cells`` (where known) are
-    the study's cell names, which ``retests`` keys must be among."""
+    the study's cell names, which ``retests`` keys must be among; ``judged``: the study states
+    hypotheses (the generic notebook's defaults judge them)."""
     root = path.resolve().parent.parent  # studies/ sits in the repository's root
     # what the header names in the repository is checked where the file sits in one (not in a
     # copy of the file alone)
@@ -174,8 +177,9 @@ def parse_header(path: Path, table: dict, cells: set[str] | None = None) -> Stud
     prefix = _string(path, "prefix", table.get("prefix", target.replace("-", "_")), STEM,
                      "a name of lower-case letters, digits and underscores")
     generic = notebook == DEFAULT_NOTEBOOK
-    analyses = _strings(path, "analyses", table.get("analyses", list(STANDARD_ANALYSES) if generic else []),
-                        ANALYSIS, "a function of oymb.analysis as module.function, e.g. 'why.why_table'")
+    standard = [*STANDARD_ANALYSES, *[HYPOTHESES] * judged] if generic else []
+    analyses = _strings(path, "analyses", table.get("analyses", standard), ANALYSIS,
+                        "a function of oymb.analysis as module.function, e.g. 'why.why_table'")
     for named in analyses:
         module, function = ANALYSIS.match(named).groups()
         source = root / "oymb" / "analysis" / f"{module}.py"
@@ -190,7 +194,7 @@ def parse_header(path: Path, table: dict, cells: set[str] | None = None) -> Stud
             raise StudyHeaderError(f"{path}: [study] analyses {named!r}: oymb.analysis.{module} has no "
                                    f"function {function!r}; it has {', '.join(defined)}")
     own = re.compile(rf"^{prefix}(_[a-z0-9_]+)?$")
-    standard = [f"{prefix}_{t}" for t in STANDARD_TABLES] if generic else []
+    standard = [f"{prefix}_{t}" for t in (*STANDARD_TABLES, *["hypotheses"] * judged)] if generic else []
     accepted = f"{prefix!r} or a name {prefix}_..."
     tables = _strings(path, "tables", table.get("tables", standard), own, accepted)
     forest = [f"{prefix}_forest"] if generic else []
@@ -239,7 +243,8 @@ def read_header(path: Path | str) -> tuple[StudyHeader | None, dict]:
         raise StudyHeaderError(f"{path}: the header holds {extra[0]!r} beside [study]; end the [study] "
                                "table with a blank line")
     cells = registered.get("cells") if not registered.get("grids") else None
-    return parse_header(path, table["study"], set(cells) if isinstance(cells, dict) else None), registered
+    return parse_header(path, table["study"], set(cells) if isinstance(cells, dict) else None,
+                        bool(registered.get("hypotheses"))), registered
 
 
 def study_header(path: Path | str) -> StudyHeader:
