@@ -75,12 +75,19 @@ pytest: setup
 test: lint
 	$(MAKE) -j2 --output-sync=target pytest smoke
 
+# every benchmark prints its goal as met or NOT met; bench_kernels and bench_gemm fail (exit 1)
+# when a worker does not run the kernels it is named for. bench_gemm needs numba (the bench extra).
+BENCH_EXTRA = $(call pyproject,p['project']['optional-dependencies']['bench'])
 bench: setup
+	$(VENV)/bin/uv pip install --quiet --python $(PY) $(BENCH_EXTRA)
 	$(PY) benchmarks/bench_lunarlander.py
+	$(PY) benchmarks/bench_step.py
 	$(PY) benchmarks/bench_samplers.py
 	$(PY) benchmarks/bench_sb3_sample.py
 	$(PY) benchmarks/bench_kernels.py
+	$(PY) benchmarks/bench_sb3_import.py
 	$(PY) benchmarks/bench_diagnostics.py
+	$(PY) benchmarks/bench_gemm.py
 
 # Notebook jobs are decided by content, not by file times (docs/design.md, "Make and results"):
 # job(ROOT, NAME, NOTEBOOK, SOURCES, WRITES, PARAMETERS, AFTER) makes ROOT/notebooks/NAME.ipynb by
