@@ -18,11 +18,12 @@ from torch.nn import functional as F
 
 def return_range(r_min: float, r_max: float, gamma: float, horizon: int | None = None) -> tuple[float, float]:
     """The discounted returns of an episode whose per-step rewards lie in ``[r_min, r_max]`` and
-    that lasts 1 to ``horizon`` steps (None: unbounded). Every true Q-value and TD target lies in
-    it. Episodes of any length count because a terminal step's target is its reward alone: with
-    rewards of -1 at every step (MountainCar) the range is ``[-1/(1-gamma), -1]``, not the single
-    point a full-length episode gives. SB3 bootstraps through time limits, so its DQN's values are
-    those of an unbounded episode: leave ``horizon`` None there."""
+    that lasts 1 to ``horizon`` steps (None: unbounded). Every true Q-value lies in it, so a TD
+    target outside it is estimation error. Episodes of any length count because a terminal step's
+    target is its reward alone: with rewards of -1 at every step (MountainCar) the range is
+    ``[-1/(1-gamma), -1]``, not the single point a full-length episode gives. SB3 bootstraps
+    through time limits, so its DQN's values are those of an unbounded episode: leave ``horizon``
+    None there."""
     for name, value in (("r_min", r_min), ("r_max", r_max)):
         if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value):
             raise ValueError(f"return_range: {name}={value!r} is not a finite number")
