@@ -68,7 +68,7 @@ lint: setup
 	$(VENV)/bin/ruff check oymb tests notebooks benchmarks
 
 pytest: setup
-	$(PY) -m pytest -q -n 2 --dist loadfile --durations=10
+	$(PY) -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder --durations=10
 
 # the tests and the smoke pipeline side by side: both wait on subprocesses and Ray for much of
 # their time, so together on 2 cores they take little longer than the tests alone

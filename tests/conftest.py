@@ -17,6 +17,31 @@ os.environ.update(LOCAL_ONLY)  # every Ray instance a test starts listens on 127
 # smoke pipeline, where a second intra-op thread only spins (a third more CPU time, no faster)
 torch.set_num_threads(1)
 
+# make test runs the tests on two workers, `pytest -n 2 --dist loadgroup --no-loadscope-reorder`:
+# each file's tests run together on one worker, as under --dist loadfile (they share its module
+# fixtures), but the tests of a file in SPLIT share nothing, each take a minute or more, and
+# spread over both workers; and the workers take the files longest first, so that no long file
+# starts last while the other worker waits for it. The seconds are what --durations gave on a
+# busy 2-core machine (a file's, or in SPLIT its longest test's), test_kernels.py first for its
+# longest test: only their order matters; a file not listed is short and comes after them, in
+# the order pytest collects it.
+LONGEST_FIRST = {
+    "test_kernels.py": 310, "test_checkpoints.py": 300, "test_sb3.py": 300, "test_reliability.py": 250,
+    "test_zoo.py": 200, "test_make.py": 150, "test_study_cluster.py": 145, "test_fingerprint.py": 135,
+    "test_reference.py": 135, "test_one_pool.py": 120, "test_readme.py": 115, "test_why.py": 100,
+    "test_trainer.py": 85, "test_study_embedded.py": 78, "test_plugin.py": 70, "test_multi_goal.py": 60,
+    "test_study.py": 60, "test_capped.py": 57, "test_instruments.py": 52,
+}
+SPLIT = {"test_readme.py", "test_study_embedded.py", "test_fingerprint.py"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        name = item.path.name
+        item.add_marker(pytest.mark.xdist_group(item.nodeid if name in SPLIT else name))
+    if getattr(config.option, "loadgroup", False):  # an xdist worker's, of --dist loadgroup
+        items.sort(key=lambda item: -LONGEST_FIRST.get(item.path.name, 0))
+
 
 @pytest.fixture(scope="session")
 def uninterrupted_run(tmp_path_factory) -> Path:

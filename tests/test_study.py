@@ -343,4 +343,4 @@ def test_a_job_in_a_reused_worker_reports_its_own_peak_memory():
     del big
     before = resident_mib()
     peak = run_job(TrainConfig("robo-easy", runs=1, episodes=1).to_dict())["peak_rss_mib"]
-    assert before <= peak < before + 300
+    assert round(before, 1) <= peak < before + 300  # the job reports its peak to 0.1 MiB
