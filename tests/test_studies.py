@@ -239,3 +239,21 @@ def test_a_new_study_with_hypotheses_on_the_generic_notebook_judges_them(tmp_pat
     bare = headed(tmp_path / "bare", '[study]\nkind = "pilot"\nrecord = "data/new"\n')
     assert "confirm_report.hypothesis_table" not in study_header(bare).analyses
     assert "tables/new_hypotheses.csv" not in study_header(bare).writes
+
+
+@pytest.mark.parametrize("header, message", [
+    ('[study]\nkind = "pilot"\nrecord = "data/study"\n', "record 'data/study' is "),
+    ('[study]\nkind = "pilot"\nrecord = "data/x"\ntarget = "zoo"\n', "target 'zoo' is "),
+    ('[study]\nkind = "pilot"\nrecord = "data/x"\ntarget = "test"\n', "target 'test' is one of the Makefile"),
+    ('[study]\nkind = "pilot"\nrecord = "data/x"\nprefix = "report"\n', "prefix 'report' is one of the"),
+])
+def test_a_study_that_would_take_another_ones_target_job_or_record_gets_no_rules(tmp_path, header, message):
+    import shutil
+
+    folder = tmp_path / "studies"
+    shutil.copytree(STUDIES, folder)
+    (tmp_path / "notebooks").symlink_to(ROOT / "notebooks")
+    (tmp_path / "oymb").symlink_to(ROOT / "oymb")
+    (folder / "extra.toml").write_text(header + "\n" + BODY)
+    with pytest.raises(ValueError, match=message):
+        rules(folder)

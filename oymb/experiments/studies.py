@@ -43,6 +43,9 @@ STANDARD_TABLES = ("verdicts", "epsilon_horizon", "lambda", "future", "time")
 writes these, and its forest figure); with ``[hypotheses]`` also ``<prefix>_hypotheses``, judged
 by ``HYPOTHESES``."""
 HYPOTHESES = "confirm_report.hypothesis_table"
+RESERVED = {"setup", "test", "lint", "pytest", "smoke", "bench", "clean-smoke", "findings", "figure1",
+            "robo", "report", "sb3", "all"}
+"""The Makefile's own targets and notebook jobs, which no study's target or prefix may take."""
 KEYS = {"kind", "record", "notebook", "target", "prefix", "analyses", "tables", "figures", "reads",
         "retests"}
 OPENING = re.compile(r"^\[study\][ \t]*(#.*)?$")
@@ -385,6 +388,17 @@ def rules(folder: Path | str = "studies") -> str:
     headers = {h.name: h for h in study_headers(folder)} if folder.is_dir() else {}  # a copy without studies
     out = ["# made by oymb/experiments/studies.py from the headers of studies/*.toml: do not edit"]
     made = [h for h in headers.values() if h.target != PIPELINE]
+    for key in ("target", "prefix", "record"):
+        taken: dict[str, StudyHeader] = {}
+        for h in made:
+            value = getattr(h, key)
+            if key != "record" and (value in RESERVED or value.startswith("task-")):
+                raise StudyHeaderError(f"{h.path}: [study] {key} {value!r} is one of the Makefile's own; "
+                                       f"expected another than {', '.join(sorted(RESERVED))} or task-*")
+            if value in taken:
+                raise StudyHeaderError(f"{h.path}: [study] {key} {value!r} is {taken[value].path}'s too; "
+                                       "each study needs its own")
+            taken[value] = h
     out.append(f"STUDY_TARGETS := {' '.join(h.target for h in made)}")
     out.append(".PHONY: $(STUDY_TARGETS)")
     for h in made:
