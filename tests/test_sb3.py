@@ -59,11 +59,22 @@ def test_trains_with_every_sb3_algorithm_that_takes_her(algo, image):
     assert composition.relabelled + composition.real == round(SMALL["batch_size"] * 0.25)
 
 
+@pytest.fixture(scope="module")
+def subprocess_envs():
+    """Two environments in subprocesses, started once for the strategies that train on them in
+    turn (each model seeds and resets them): each subprocess imports torch as it starts."""
+    env = bit_flipping(2, vec_env_cls=SubprocVecEnv)
+    yield env
+    env.close()
+
+
 @pytest.mark.parametrize("strategy", ["final", "future", "episode"])
 @pytest.mark.parametrize("envs", ["one", "two", "two-subprocesses"])
-def test_trains_with_each_strategy_and_one_or_two_environments(strategy, envs):
-    vec_env_cls = SubprocVecEnv if "subprocesses" in envs else None
-    env = bit_flipping(1 if envs == "one" else 2, vec_env_cls=vec_env_cls)
+def test_trains_with_each_strategy_and_one_or_two_environments(strategy, envs, request):
+    if envs == "two-subprocesses":
+        env = request.getfixturevalue("subprocess_envs")
+    else:
+        env = bit_flipping(1 if envs == "one" else 2)
     try:
         trained = model(DQN, env, goal_selection_strategy=strategy, n_sampled_goal=2)
         trained.learn(200)
@@ -75,7 +86,8 @@ def test_trains_with_each_strategy_and_one_or_two_environments(strategy, envs):
         assert buffer.last_composition == Composition(real, 64 - real, 0)
         assert (sample.rewards == 0).all()  # BitFlippingEnv: 0 at the goal, -1 elsewhere
     finally:
-        env.close()
+        if envs != "two-subprocesses":  # the fixture closes those
+            env.close()
 
 
 def test_lambda_zero_samples_exactly_as_her_replay_buffer():
