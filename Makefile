@@ -87,6 +87,7 @@ bench: setup
 	$(PY) benchmarks/bench_kernels.py
 	$(PY) benchmarks/bench_sb3_import.py
 	$(PY) benchmarks/bench_diagnostics.py
+	$(PY) benchmarks/bench_targets.py
 	$(PY) benchmarks/bench_gemm.py
 
 # Notebook jobs are decided by content, not by file times (docs/design.md, "Make and results"):
