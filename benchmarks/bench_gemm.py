@@ -31,7 +31,7 @@ whether 200 training steps with the fixed product give the same weights in every
 the weights torch.bmm gives on the pinned path; and whether benchmarks/same_bytes.py's lockstep
 jobs give the same rows on the fixed product as on the pinned torch.bmm.
 Fails (exit 1) when an emulation does not compile what it names.
-Needs numba (``pip install -e '.[fast]'``). Run: make bench  (or python benchmarks/bench_gemm.py --help)
+Needs numba (``pip install -e '.[bench]'``). Run: make bench  (or python benchmarks/bench_gemm.py --help)
 """
 
 from __future__ import annotations
@@ -578,6 +578,8 @@ def main() -> None:
     parser.add_argument("--time", help=argparse.SUPPRESS)
     parser.add_argument("--same-bytes", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if njit is None:
+        sys.exit("bench_gemm needs numba: pip install -e '.[bench]' (make bench installs it)")
     if args.capture:
         return capture(args.capture, args.warmup)
     if args.hashes:
