@@ -14,10 +14,12 @@ SB3 cells.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import resource
 import socket
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -324,6 +326,20 @@ def peak_memory_mib() -> float:
     return round(int(line.split()[1]) / 1024, 1)
 
 
+@contextlib.contextmanager
+def own_tempdir():
+    """The process's temporary directory moved, for the block, to a new folder of its own, removed
+    after it with whatever was written there: SB3's logger makes a folder per model under the
+    temporary directory (``SB3-<time>``) and never removes it, one a job."""
+    before = tempfile.tempdir
+    with tempfile.TemporaryDirectory(prefix="oymb-job-") as folder:
+        tempfile.tempdir = folder
+        try:
+            yield Path(folder)
+        finally:
+            tempfile.tempdir = before
+
+
 def run_job(values: dict) -> dict:
     """Train the job whose config is ``values`` (a Ray task's body, one torch thread): its CSV
     bytes, where it ran (host, node, CPU), its time, steps and peak memory, its code fingerprint
@@ -337,7 +353,8 @@ def run_job(values: dict) -> dict:
     reset_peak_memory()
     started = time.monotonic()
     config = runner.from_dict(values)
-    frame, steps, diagnostics = runner.train(config)
+    with own_tempdir():  # nothing a library writes there outlives the job
+        frame, steps, diagnostics = runner.train(config)
     import ray
 
     node = ray.get_runtime_context().get_node_id() if ray.is_initialized() else "local"
