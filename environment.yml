@@ -20,6 +20,7 @@ dependencies:
       - "tqdm==4.70.1"
       - "ray==2.60.1"
       - "scipy==1.17.1"
+      - "pyarrow==27.0.0"
       - "pillow==13.0.0"
       - "python-dateutil==2.9.0.post0"
       - "pytest==9.2.0"

@@ -22,6 +22,7 @@ from scipy import stats
 from oymb.analysis import aggregates, confirm_report
 from oymb.analysis.stats import ALPHA
 from oymb.analysis.study_report import load_cells
+from oymb.experiments.result_files import read_verified_csv
 from oymb.experiments.studies import registered_digest
 from oymb.experiments.study import cell_paths, check_record, load_hypotheses, load_study
 
@@ -54,7 +55,7 @@ def test_every_cell_is_committed_at_its_runs_and_seeds_from_one_clean_commit_and
         saved = json.loads(meta.read_text())
         assert saved["study_file"]["sha256"] == digest, cell.name
         assert cell.config.seed == 10000  # fresh seeds: every earlier result starts at 0
-        frame = pd.read_csv(csv)
+        frame = read_verified_csv(csv, meta)  # its CSV or Parquet file, as its JSON says
         assert set(frame.variant) == set(cell.config.variants), cell.name
         assert sorted(frame.run.unique()) == list(range(cell.config.runs)), cell.name
         commit = saved["provenance"]["git_commit"]
@@ -163,6 +164,6 @@ def test_the_record_is_refused_when_its_study_file_or_a_cell_changed(tmp_path):
     with pytest.raises(StudyError, match="was not made from .* as it is now"):
         check_record(study, record)
     name = load_study(STUDY)[0].name
-    (record / name / f"{name}.csv.gz").write_bytes(b"")
+    (record / name / f"{name}.parquet").write_bytes(b"")
     with pytest.raises(Exception, match=name):
         check_record(STUDY, record)

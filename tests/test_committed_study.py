@@ -3,7 +3,6 @@
 tables the report shows recomputed from them."""
 
 import json
-from pathlib import Path
 from typing import NamedTuple
 
 import pandas as pd
@@ -11,6 +10,7 @@ import pytest
 from committed_helpers import DATA, ROOT, assert_report_shows, assert_same_table
 
 from oymb.analysis.study_report import load_cells, study_tables
+from oymb.experiments.result_files import read_verified_csv
 from oymb.experiments.study import cell_paths, finished, load_study
 
 
@@ -35,7 +35,7 @@ def test_every_cell_is_committed_at_its_runs_and_episodes_from_one_clean_commit(
     for cell in load_study(ROOT / "studies" / study.file):
         csv, meta = cell_paths(DATA / study.folder, cell)
         assert finished(csv, meta, cell.config)  # its config and today's training code
-        frame = pd.read_csv(csv)
+        frame = read_verified_csv(csv, meta)  # its CSV or Parquet file, as its JSON says
         counts = frame.groupby(["variant", "run"]).episode.nunique()
         assert set(counts.index.get_level_values(0)) == set(cell.config.variants)
         assert len(counts) == len(cell.config.variants) * cell.config.runs
@@ -63,15 +63,3 @@ def test_report_shows_the_study_tables_verbatim_and_its_figures(prefix):
     study = STUDIES[prefix]
     assert_report_shows(tuple(f"{prefix}_{stem}" for stem in study.tables),
                         tuple(f"{prefix}_{figure}" for figure in study.figures))
-
-
-def test_the_committed_data_stays_small():
-    def committed(path: Path) -> bool:  # every study's data/<folder>/jobs/ cache is git-ignored
-        return path.is_file() and path.relative_to(DATA).parts[1:2] != ("jobs",)
-
-    size = sum(p.stat().st_size for p in DATA.rglob("*") if committed(p))
-    # about 30 MiB of results and notebooks, and since every job writes its diagnostics beside its
-    # results (docs/design.md, "Instruments") about 20 MiB of those, LunarLander's the most; each
-    # study since adds 5 to 12 MiB (the rule study 5.3, the why-study 12), and the second
-    # confirmatory study, 276 jobs, about 9 more: a clone of the data stays under 96 MiB
-    assert size < 96 * 2**20

@@ -6,12 +6,12 @@ recomputed from the cells, and REPORT showing them."""
 import json
 
 import numpy as np
-import pandas as pd
 import pytest
 from committed_helpers import DATA, ROOT, assert_report_shows, assert_same_table, committed_table
 
 from oymb.analysis import zoo_report
 from oymb.analysis.study_report import load_cells, time_table
+from oymb.experiments.result_files import read_verified_csv
 from oymb.experiments.study import cell_paths, finished, load_study
 
 STUDIES = {  # study file: its folder in data/, its tables' prefix, the tables REPORT shows
@@ -31,7 +31,7 @@ def test_every_zoo_cell_is_committed_at_its_runs_seeds_and_budget_from_one_clean
     for cell in load_study(ROOT / "studies" / f"{study}.toml"):
         csv, meta = cell_paths(DATA / folder, cell)
         assert finished(csv, meta, cell.config), cell.name  # its config and today's zoo runner
-        frame = pd.read_csv(csv)
+        frame = read_verified_csv(csv, meta)  # its CSV or Parquet file, as its JSON says
         train = frame[frame.phase == "train"]
         assert sorted(train.seed.unique()) == [cell.config.seed + i for i in range(cell.config.runs)]
         assert set(frame.variant) == set(cell.config.variants)

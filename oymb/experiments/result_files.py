@@ -1,14 +1,24 @@
-"""Result files: atomic writes, and results whose JSON records the SHA-256 of their CSV."""
+"""Result files: atomic writes, and results whose JSON records the SHA-256 of their files.
+
+Training writes a result's rows as ``<name>.csv.gz`` (and its diagnostics as
+``<name>.diagnostics.csv.gz``); committed cells are kept as Parquet, ``<name>.parquet`` and
+``<name>.diagnostics.parquet``, converted by ``oymb.experiments.migrate``. The readers here take
+either, by what the JSON records: ``parquet_sha256`` (and ``diagnostics_parquet_sha256``) for
+Parquet, ``csv_sha256`` (and ``diagnostics_sha256``) for CSV, so a caller names a result by its
+``.csv.gz`` path whatever it is stored as.
+"""
 
 from __future__ import annotations
 
 import gzip
 import hashlib
+import io
 import json
 import os
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 UMASK = os.umask(0)
@@ -69,10 +79,64 @@ def write_json(path: Path, payload: dict) -> None:
     atomic_write_text(path, json.dumps(payload, indent=2, sort_keys=True, default=str) + "\n")
 
 
+def _stem(csv: Path) -> str:
+    return Path(csv).name.removesuffix(".gz").removesuffix(".csv")
+
+
 def diagnostics_path(csv: Path) -> Path:
     """Where the diagnostics of the results ``csv`` go: ``<name>.diagnostics.csv.gz`` beside it."""
-    csv = Path(csv)
-    return csv.with_name(csv.name.removesuffix(".gz").removesuffix(".csv") + ".diagnostics.csv.gz")
+    return Path(csv).with_name(_stem(csv) + ".diagnostics.csv.gz")
+
+
+def parquet_path(csv: Path) -> Path:
+    """The Parquet file that holds the rows of the results ``csv`` once converted: ``<name>.parquet``."""
+    return Path(csv).with_name(_stem(csv) + ".parquet")
+
+
+def diagnostics_parquet_path(csv: Path) -> Path:
+    """The Parquet file of the diagnostics of the results ``csv``: ``<name>.diagnostics.parquet``."""
+    return Path(csv).with_name(_stem(csv) + ".diagnostics.parquet")
+
+
+PARQUET_OPTIONS = {"compression": "brotli", "compression_level": 11}
+"""Brotli at its highest level: on the committed cells (docs/design.md, "Committed data") it
+wrote 27.2 MiB where zstd at level 19 wrote 29.2 and at 22 29.1; the cells are written once
+and read often, and brotli reads fast. Dictionary encoding only for text: numbers compressed
+better without it."""
+
+
+def parquet_bytes(frame: pd.DataFrame) -> bytes:
+    """``frame`` (no index) as Parquet; the same frame and pyarrow version give the same bytes."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_pandas(frame.reset_index(drop=True), preserve_index=False)
+    text = [c for c in frame.columns if frame[c].dtype.kind not in "biufc"]
+    out = io.BytesIO()
+    pq.write_table(table, out, use_dictionary=text, **PARQUET_OPTIONS)
+    return out.getvalue()
+
+
+def read_parquet(source: Path | bytes) -> pd.DataFrame:
+    """A frame written by ``parquet_bytes``, with the dtypes ``pd.read_csv`` gives its CSV."""
+    return pd.read_parquet(io.BytesIO(source) if isinstance(source, bytes) else Path(source))
+
+
+def table_sha256(frame: pd.DataFrame) -> str:
+    """The SHA-256 of a table's content, whatever file holds it: its columns and dtypes in order,
+    its length, and each column's values (numbers by their bytes, every NaN as one, text as JSON),
+    so two frames have the same hash exactly when they are equal value for value."""
+    digest = hashlib.sha256(json.dumps([[str(c), str(t)] for c, t in frame.dtypes.items()]).encode())
+    digest.update(len(frame).to_bytes(8, "little"))
+    for column in frame.columns:
+        values = frame[column].to_numpy()
+        if values.dtype.kind in "biuf":
+            if values.dtype.kind == "f":
+                values = np.where(np.isnan(values), np.nan, values)
+            digest.update(np.ascontiguousarray(values).tobytes())
+        else:
+            digest.update(json.dumps([None if pd.isna(v) else str(v) for v in values]).encode())
+    return digest.hexdigest()
 
 
 def _encoded(csv: Path, frame: pd.DataFrame | bytes) -> bytes:
@@ -103,42 +167,70 @@ def write_result(csv: Path, meta: Path, frame: pd.DataFrame | bytes, payload: di
         raise
 
 
-def verified_csv(csv: Path, meta: Path) -> Path:
-    """``csv`` if it, and its diagnostics if its JSON ``meta`` records any, are what ``meta`` says
-    was written; else ``ResultError``."""
+def _saved(csv: Path, meta: Path) -> dict:
     try:
         saved = json.loads(Path(meta).read_text())
-        expected = saved["csv_sha256"]
-        data = Path(csv).read_bytes()
-    except (OSError, ValueError, KeyError, TypeError) as e:
+    except (OSError, ValueError) as e:
         raise ResultError(f"cannot verify {csv} against {meta}: {e}") from None
+    if not isinstance(saved, dict):
+        raise ResultError(f"cannot verify {csv} against {meta}: it holds no JSON object")
+    return saved
+
+
+def verified_csv(csv: Path, meta: Path) -> Path:
+    """The file holding the rows of the results ``csv`` (``csv`` itself, or its Parquet file where
+    ``meta`` records one) if it, and its diagnostics if ``meta`` records any, are what ``meta``
+    says was written; else ``ResultError``."""
+    saved = _saved(csv, meta)
+    parquet = "parquet_sha256" in saved
+    path = parquet_path(csv) if parquet else Path(csv)
+    try:
+        expected = saved["parquet_sha256" if parquet else "csv_sha256"]
+        data = path.read_bytes()
+    except (OSError, KeyError, TypeError) as e:
+        raise ResultError(f"cannot verify {path} against {meta}: {e}") from None
     if sha256_bytes(data) != expected:
         raise ResultError(
-            f"{csv} does not match the SHA-256 recorded in {meta} (edited or damaged); "
+            f"{path} does not match the SHA-256 recorded in {meta} (edited or damaged); "
             "restore it or train it again"
         )
-    verified_diagnostics(csv, meta, saved.get("diagnostics_sha256"))
-    return Path(csv)
+    _verified_diagnostics(csv, meta, saved)
+    return path
 
 
 def verified_diagnostics(csv: Path, meta: Path, expected: str | None) -> Path | None:
-    """The diagnostics file of the results ``csv`` if it has the SHA-256 ``expected`` (what
+    """The CSV diagnostics file of the results ``csv`` if it has the SHA-256 ``expected`` (what
     ``meta`` records), None when there is none to expect; else ``ResultError``."""
+    return _checked(diagnostics_path(csv), meta, expected)
+
+
+def _checked(path: Path, meta: Path, expected: str | None) -> Path | None:
     if expected is None:
         return None
-    path = diagnostics_path(csv)
     if not path.exists() or sha256_bytes(path.read_bytes()) != expected:
         raise ResultError(f"{path} is missing or does not match the SHA-256 recorded in {meta} "
                           "(edited or damaged); restore it or train it again")
     return path
 
 
+def _verified_diagnostics(csv: Path, meta: Path, saved: dict) -> Path | None:
+    if "diagnostics_parquet_sha256" in saved:
+        return _checked(diagnostics_parquet_path(csv), meta, saved["diagnostics_parquet_sha256"])
+    return verified_diagnostics(csv, meta, saved.get("diagnostics_sha256"))
+
+
+def read_table(path: Path) -> pd.DataFrame:
+    """A results or diagnostics file, Parquet or (gzipped) CSV, by its name."""
+    return read_parquet(path) if Path(path).suffix == ".parquet" else pd.read_csv(path)
+
+
 def read_verified_csv(csv: Path, meta: Path) -> pd.DataFrame:
-    """The results in ``csv`` after checking them against ``meta``'s SHA-256."""
-    return pd.read_csv(verified_csv(csv, meta))
+    """The rows of the results ``csv`` (from its CSV or its Parquet file, ``verified_csv``) after
+    checking them against ``meta``'s SHA-256."""
+    return read_table(verified_csv(csv, meta))
 
 
 def read_diagnostics(csv: Path, meta: Path) -> pd.DataFrame | None:
     """The diagnostics of the results ``csv`` (None if they have none), checked against ``meta``."""
-    path = verified_diagnostics(csv, meta, json.loads(Path(meta).read_text()).get("diagnostics_sha256"))
-    return None if path is None else pd.read_csv(path)
+    path = _verified_diagnostics(csv, meta, _saved(csv, meta))
+    return None if path is None else read_table(path)
