@@ -15,7 +15,8 @@ none:
 - "every ... hurts" and "no ... is decided" must hold for every row the paragraph cites (and, for
   the latter, every row of the tables those come from);
 - "HER N in M runs" must be a row of M runs whose HER total is N;
-- a percentage or a time must be printed by the table the sentence names, or by some table.
+- a percentage, a time or a decimal must be printed by the table or row the sentence names (a
+  threshold, 95%, 90%, 80% or 50%, needs none, unless the sentence says it was reached).
 """
 
 from __future__ import annotations
@@ -58,7 +59,7 @@ class Problem:
     text: str
 
     def __str__(self) -> str:
-        return f"line {self.line}: {self.kind}: {self.text}"
+        return f"line {self.line}: {self.kind}: {self.text[:240]}"
 
 
 def fmt(value) -> str:
@@ -183,11 +184,11 @@ class Checker:
         estimate = (fmt(row.ratio), fmt(row.ratio_ci_low), fmt(row.ratio_ci_high))
         shown = [tuple(plain(v) for v in found) for found in INTERVAL.findall(text)]
         if row.ratio_ci_low == row.ratio_ci_low and estimate not in shown:
-            problems.append(Problem(line, "interval", f"{key}'s row does not print {estimate}: {text[:160]}"))
+            problems.append(Problem(line, "interval", f"{key}'s row does not print {estimate}: {text}"))
         if row.verdict not in cells:
-            problems.append(Problem(line, "verdict", f"{key} is {row.verdict}: {text[:160]}"))
+            problems.append(Problem(line, "verdict", f"{key} is {row.verdict}: {text}"))
         if row.standing and not any(row.standing in c for c in cells):
-            problems.append(Problem(line, "standing", f"{key} is {row.standing}: {text[:160]}"))
+            problems.append(Problem(line, "standing", f"{key} is {row.standing}: {text}"))
 
     def sentence(self, text: str, line: int, problems: list[Problem], block: str):
         flat = " ".join(text.split())
@@ -196,7 +197,7 @@ class Checker:
         matched = []
 
         def problem(kind, message):
-            problems.append(Problem(line, kind, f"{message}: {flat[:160]}"))
+            problems.append(Problem(line, kind, f"{message}: {flat}"))
 
         quoted = INTERVAL.findall(flat)
         tables = self.named_tables(flat)
@@ -307,7 +308,10 @@ class Checker:
             else set()
         )
         for number in PERCENT.findall(flat) if self.strict else ():
-            if number in ("95", "90", "80", "50"):
+            reached = re.search(
+                rf"\b(reach|reached|reaches|held|holds|hold)\b[^.;]{{0,30}}?(?<![\w.]){number}%", flat
+            )
+            if number in ("95", "90", "80", "50") and (sourced or not reached):
                 continue  # the intervals' level, the success rate the pilots ask for, the power
             if not sourced:
                 problem("percent", f"{number}% names no table or row it is read from")

@@ -210,11 +210,12 @@ FILED_CONTRADICTIONS = [
     ("time", "527 s"),
     ("percent", "4.3%"),
     ("number", "0.91 under HER"),
+    ("percent", "the PointMazes reached 90% and did not hold it"),
 ]
 """What the findings issue listed as contradicted by a table, as the checks report it in the REPORT
-it was filed against (with README's "35.6x" below). Two of its items are judgements the checks
-cannot make (whether "the PointMazes reached 90%", and which way three sections read one rho):
-they were fixed by hand."""
+it was filed against (with README's "35.6x" below): eleven of its twelve. The twelfth, three
+sections reading one rank correlation three ways, is a judgement across sections the checks cannot
+make; it was fixed by hand (REPORT quotes the rho once, with its table)."""
 
 
 def test_the_checks_find_the_contradictions_the_issue_listed(committed):
