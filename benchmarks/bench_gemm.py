@@ -18,8 +18,9 @@ passes them), captured after a warm-up. Each emulation is a fresh process with o
 - numba's target (``NUMBA_CPU_NAME`` / ``NUMBA_CPU_FEATURES``: the host, Haswell and Zen 2 with
   AVX2 + FMA only, Skylake-AVX512, generic x86-64 with SSE2 only; checked in the machine code: no
   zmm register where AVX-512 is off, no ymm where AVX is off);
-- torch's (``ATEN_CPU_CAPABILITY`` avx2, avx512, default) and MKL's (``MKL_CBWR`` COMPATIBLE or
-  AUTO, ``MKL_ENABLE_INSTRUCTIONS`` AVX2 / SSE4_2 / AVX512) settings;
+- torch's (``ATEN_CPU_CAPABILITY`` avx2, avx512, default: with ``OYMB_KERNELS=native`` where it is
+  not avx2, or ``import oymb`` would pin it back) and MKL's (``MKL_CBWR`` COMPATIBLE or AUTO,
+  ``MKL_ENABLE_INSTRUCTIONS`` AVX2 / SSE4_2 / AVX512) settings;
 - one thread or two (torch's, and numba's for ``fixed_bmm_parallel``, the same loops over agents
   in ``prange``), agent subsets (7 agents, every other agent) and half the minibatch rows.
 
@@ -30,7 +31,8 @@ fixed product, against the pinned and native steps (alternating blocks, as bench
 whether 200 training steps with the fixed product give the same weights in every emulation, and
 the weights torch.bmm gives on the pinned path; and whether benchmarks/same_bytes.py's lockstep
 jobs give the same rows on the fixed product as on the pinned torch.bmm.
-Fails (exit 1) when an emulation does not compile what it names.
+Fails (exit 1) when an emulation does not run what it names: numba's machine code (where freshly
+compiled) with zmm or ymm registers its target lacks, or torch on another capability than asked.
 Needs numba (``pip install -e '.[bench]'``). Run: make bench  (or python benchmarks/bench_gemm.py --help)
 """
 
@@ -45,6 +47,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+ASKED = {name: os.environ.get(name) for name in ("ATEN_CPU_CAPABILITY", "MKL_CBWR")}
+"""The settings this process was started with, before ``import oymb`` can pin them."""
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from oymb.kernels import MODE, PINNED  # noqa: E402  (standard library only: loads no torch, no numpy)
@@ -273,7 +277,7 @@ def hashes(path: str, train_steps: int) -> dict:
     threads = int(os.environ.get("BENCH_THREADS", "1"))
     torch.set_num_threads(threads)
     fixed, parallel, fma = fixed_bmm, fixed_bmm_parallel, fixed_bmm_fma
-    found = {"capability": torch.backends.cpu.get_cpu_capability(), "threads": threads,
+    found = {"capability": torch.backends.cpu.get_cpu_capability(), "threads": threads, "asked": ASKED,
              "numba_threads": numba.get_num_threads(), "calls": {}}
     for name, a, b in operands(path):
         out = np.empty((a.shape[0], a.shape[1], b.shape[2]), np.float32)
@@ -399,8 +403,9 @@ def emulations() -> dict[str, dict]:
                                               "NUMBA_CPU_FEATURES": features(enabled)}
     found |= {
         "pinned, two threads": {**pinned, "BENCH_THREADS": "2", "NUMBA_NUM_THREADS": "2"},
-        "pinned, ATEN_CPU_CAPABILITY=avx512": {**pinned, "ATEN_CPU_CAPABILITY": "avx512"},
-        "pinned, ATEN_CPU_CAPABILITY=default": {**pinned, "ATEN_CPU_CAPABILITY": "default"},
+        # OYMB_KERNELS=native, so that import oymb keeps the capability asked for
+        "COMPATIBLE, ATEN_CPU_CAPABILITY=avx512": {**native, **PINNED, "ATEN_CPU_CAPABILITY": "avx512"},
+        "COMPATIBLE, ATEN_CPU_CAPABILITY=default": {**native, **PINNED, "ATEN_CPU_CAPABILITY": "default"},
         "pinned, MKL_ENABLE_INSTRUCTIONS=SSE4_2": {**pinned, "MKL_ENABLE_INSTRUCTIONS": "SSE4_2"},
         "pinned, MKL_ENABLE_INSTRUCTIONS=AVX512": {**pinned, "MKL_ENABLE_INSTRUCTIONS": "AVX512"},
         "native": native,
@@ -464,6 +469,10 @@ def identity(path: str, train_steps: int) -> list[str]:
         if code and target and ("avx512f" not in enabled and code["zmm"]
                                 or "avx" not in enabled and code["ymm"]):
             wrong.append(f"{name}: the fixed kernel uses {'zmm' if code['zmm'] else 'ymm'} registers")
+        asked = facts["asked"]["ATEN_CPU_CAPABILITY"]
+        if asked and facts["capability"] != asked.upper():
+            wrong.append(f"{name}: torch runs {facts['capability']} where ATEN_CPU_CAPABILITY={asked} "
+                         "was asked")
         print(f"  {name}: torch {facts['capability']}, {facts['threads']} thread(s); the fixed kernel's "
               f"code: {described(code)}; the FMA control's: {described(facts['code']['fixed_fma'])}")
     calls = list(next(iter(found.values()))["calls"])
@@ -471,16 +480,15 @@ def identity(path: str, train_steps: int) -> list[str]:
     def distinct(path_name: str, names) -> int:
         return len({tuple(found[n]["calls"][c][path_name] for c in calls) for n in names})
 
-    pinned_names = [n for n in found if n.startswith("pinned")]
-    cbwr = [n for n in pinned_names if "ATEN" not in n]  # MKL's COMPATIBLE branch, whatever else
-    native_names = [n for n in found if n.startswith("native")]
+    cbwr = [n for n in found if found[n]["asked"]["MKL_CBWR"] == "COMPATIBLE"]  # whatever else
+    native_names = [n for n in found if found[n]["asked"]["MKL_CBWR"] is None]
     every = list(found)
     print(f"identity of the 11 products' bytes over {len(every)} emulations (distinct results):")
     for path_name, names, what in (
             ("fixed", every, "fixed order (numba)"),
             ("fixed_parallel", every, "fixed order, agents in prange"),
             ("fixed_fma", every, "control: fixed loops with FMA contraction allowed"),
-            ("torch", cbwr, "torch.bmm, MKL_CBWR=COMPATIBLE (the pinned path)"),
+            ("torch", cbwr, "torch.bmm, MKL_CBWR=COMPATIBLE (the pinned path's MKL)"),
             ("torch", native_names, "torch.bmm, native (MKL's own branch)")):
         count = distinct(path_name, names)
         print(f"  {what}: {count} distinct over {len(names)} emulations "
@@ -577,6 +585,7 @@ def main() -> None:
     parser.add_argument("--hashes", help=argparse.SUPPRESS)
     parser.add_argument("--time", help=argparse.SUPPRESS)
     parser.add_argument("--same-bytes", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--identity-only", action="store_true", help="skip the timings")
     args = parser.parse_args()
     if njit is None:
         sys.exit("bench_gemm needs numba: pip install -e '.[bench]' (make bench installs it)")
@@ -603,8 +612,9 @@ def main() -> None:
         for job, row in run_self(["--same-bytes"], pinned).items():
             print(f"  {job}: {'the same bytes' if row['torch'] == row['fixed'] else 'DIFFERENT bytes'} "
                   f"({row['torch']}, {row['fixed']})")
-        speed(path, args.rounds)
-        training(args)
+        if not args.identity_only:
+            speed(path, args.rounds)
+            training(args)
     if wrong:
         sys.exit("gemm benchmark FAILED: " + "; ".join(wrong))
 
