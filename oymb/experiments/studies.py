@@ -380,7 +380,8 @@ def notebook_job(header: StudyHeader, headers: dict[str, StudyHeader]) -> Notebo
 
 def rules(folder: Path | str = "studies") -> str:
     """The make rules of every study in ``folder`` (those whose target is not ``reproduce``): its
-    target (train, then render), and its notebook job (``notebook_job``), whose inputs (the
+    target (train, render, then bring the findings and REPORT.md's tables up to date: ``make
+    findings``), and its notebook job (``notebook_job``), whose inputs (the
     notebook, the study files it reads, the code, the cells) and outputs (its tables and figures)
     are derived from its header. Uses the Makefile's ``job``, ``code_file``, ``study_data`` and
     ``PAPER_RESULTS``."""
@@ -411,6 +412,7 @@ def rules(folder: Path | str = "studies") -> str:
                 f"{h.target}: | $(STAMP)",
                 f"\t$(PY) -m oymb study {file} --out {h.record} {train}",
                 f"\t$(MAKE) data/notebooks/{job.name}.ipynb",
+                "\t$(MAKE) findings",
                 f"$(eval $(call job,data,{job.name},{job.notebook},{' '.join(inputs)},"
                 f"{' '.join(job.outputs)},{' '.join(job.parameters)}))"]
     return "\n".join(out) + "\n"
