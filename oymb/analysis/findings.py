@@ -47,7 +47,8 @@ VERDICTS_TABLES = {
     "sb3": ("sb3_bitflip",),
 }
 """Which of a study's tables (its header's ``tables``) hold its own judged comparisons, where that
-is not the one table ``<prefix>_verdicts`` or ``<prefix>_comparison``: the others restate those
+is not ``<prefix>_verdicts``, ``<prefix>_hypotheses`` (the generic notebook's judgement of a
+study's own hypotheses) or ``<prefix>_comparison``: the others restate those
 rows beside what they read (the why-study's family tables) or judge nothing."""
 
 PAPER = Source("paper", "paper-scale", None, ("results",))
@@ -76,9 +77,8 @@ def sources(repository: Path | str = ".") -> tuple[Source, ...]:
     repository = Path(repository)
     found = []
     for header in study_headers(repository / "studies"):
-        own = VERDICTS_TABLES.get(header.name) or tuple(
-            t for t in header.tables if t in (f"{header.prefix}_verdicts", f"{header.prefix}_comparison")
-        )
+        judged = {f"{header.prefix}_{name}" for name in ("verdicts", "hypotheses", "comparison")}
+        own = VERDICTS_TABLES.get(header.name) or tuple(t for t in header.tables if t in judged)
         if own:
             found.append(
                 (
