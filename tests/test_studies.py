@@ -257,3 +257,13 @@ def test_a_study_that_would_take_another_ones_target_job_or_record_gets_no_rules
     (folder / "extra.toml").write_text(header + "\n" + BODY)
     with pytest.raises(ValueError, match=message):
         rules(folder)
+
+
+def test_readme_lists_every_study_as_the_studies_command_writes_it():
+    listed = subprocess.run([sys.executable, "-m", "oymb", "studies"], cwd=ROOT, capture_output=True,
+                            text=True, check=True).stdout
+    readme = (ROOT / "README.md").read_text()
+    start, end = readme.index("<!-- studies -->\n"), readme.index("<!-- /studies -->")
+    assert readme[start + len("<!-- studies -->\n"):end] == listed, "paste python -m oymb studies in README"
+    for h in study_headers(STUDIES):
+        assert (ROOT / "docs" / "studies" / f"{h.name}.md").exists(), h.name

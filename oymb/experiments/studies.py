@@ -271,11 +271,13 @@ def study_headers(folder: Path | str = "studies") -> list[StudyHeader]:
 
 def listing(folder: Path | str = "studies") -> str:
     """Every study with a header, as a Markdown table: what ``make`` target makes it, its kind, its
-    record and its file."""
-    rows = ["| make target | kind | record | study file | retests |", "|---|---|---|---|---|"]
+    record, its file, how many of its cells retest another study's and its page (README.md's list of
+    studies is this table)."""
+    rows = ["| make target | kind | record | study file | retests | page |", "|---|---|---|---|---|---|"]
     for h in study_headers(folder):
+        page = f"docs/studies/{h.name}.md"
         rows.append(f"| `{h.target}` | {h.kind} | `{h.record}/` | `{h.path.as_posix()}` | "
-                    f"{len(h.retests) or ''} |")
+                    f"{len(h.retests) or ''} | [{page}]({page}) |")
     return "\n".join(rows) + "\n"
 
 
