@@ -8,11 +8,11 @@ of the per-block ratios. Goal: at most 1.05x. Run: make bench  (or python benchm
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
 import torch
+from common import block_parser
 
 from oymb.training.config import TrainConfig
 from oymb.training.trainer import LockstepTrainer
@@ -39,11 +39,7 @@ def trainer(diagnostics: bool, runs: int, warmup: int) -> LockstepTrainer:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=15, help="runs per variant (agents = 2 x runs)")
-    parser.add_argument("--warmup", type=int, default=200)
-    parser.add_argument("--blocks", type=int, default=7)
-    parser.add_argument("--steps", type=int, default=200, help="steps per timed block")
+    parser = block_parser(__doc__.splitlines()[0], warmup=200, steps=200)
     args = parser.parse_args()
     torch.set_num_threads(1)
     jobs = {"with": trainer(True, args.runs, args.warmup), "without": trainer(False, args.runs, args.warmup)}

@@ -19,7 +19,6 @@ Run: make bench  (or python benchmarks/bench_kernels.py --help)
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import subprocess
@@ -30,6 +29,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from common import block, block_parser, worker  # noqa: E402  (standard library only)
+
 from oymb.kernels import MODE, PINNED  # noqa: E402  (standard library only: loads no torch, no numpy)
 
 GOAL = 1.10
@@ -88,16 +89,8 @@ def mkl_branches(env: dict) -> dict[str, str]:
     return found
 
 
-def worker(env: dict, args) -> subprocess.Popen:
-    code = WORKER.format(runs=args.runs, warmup=args.warmup, steps=args.steps)
-    return subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            text=True, env=env)
-
-
-def block(process: subprocess.Popen) -> float:
-    process.stdin.write("go\n")
-    process.stdin.flush()
-    return json.loads(process.stdout.readline())["seconds"]
+def kernels_worker(env: dict, args) -> subprocess.Popen:
+    return worker(WORKER.format(runs=args.runs, warmup=args.warmup, steps=args.steps), env)
 
 
 def problems(facts: dict[str, dict], has_avx512: bool) -> list[str]:
@@ -117,18 +110,14 @@ def problems(facts: dict[str, dict], has_avx512: bool) -> list[str]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=15, help="runs per variant (agents = 2 x runs)")
-    parser.add_argument("--warmup", type=int, default=300)
-    parser.add_argument("--blocks", type=int, default=7)
-    parser.add_argument("--steps", type=int, default=100, help="steps per timed block")
+    parser = block_parser(__doc__.splitlines()[0])
     args = parser.parse_args()
     envs = environments()
     branches = mkl_branches(envs["native"])
     if len(branches) < 2:
         print("MKL: COMPATIBLE and AUTO give the same bytes on this CPU (the branch is not measurable)")
     has_avx512 = avx512()
-    workers = {name: worker(env, args) for name, env in envs.items()}
+    workers = {name: kernels_worker(env, args) for name, env in envs.items()}
     facts = {}
     for name, process in workers.items():
         found = json.loads(process.stdout.readline())

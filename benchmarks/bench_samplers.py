@@ -10,23 +10,16 @@ Run: make bench  (or python benchmarks/bench_samplers.py --help)
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 import torch
+from common import seconds_per_step
 
 from oymb.experiments.run import DEFAULT_THREADS
 from oymb.training.config import TrainConfig
 from oymb.training.trainer import LockstepTrainer
 
 GOAL = 1.3
-
-
-def step_time(trainer: LockstepTrainer, steps: int) -> float:
-    started = time.perf_counter()
-    for _ in range(steps):
-        trainer.step()
-    return (time.perf_counter() - started) / steps
 
 
 def main() -> None:
@@ -40,11 +33,11 @@ def main() -> None:
     variants = ("her", "per", "oymb-per")
     jobs = {v: LockstepTrainer(TrainConfig("lunarlander", runs=args.agents, variants=(v,))) for v in variants}
     for trainer in jobs.values():
-        step_time(trainer, args.warmup)
+        seconds_per_step(trainer, args.warmup)
     times = {v: [] for v in variants}
     for _ in range(args.blocks):
         for v, trainer in jobs.items():
-            times[v].append(step_time(trainer, args.steps))
+            times[v].append(seconds_per_step(trainer, args.steps))
     her = np.array(times["her"])
     print(f"lockstep step at {args.agents} agents, LunarLander: her {np.median(her) * 1e3:.1f} ms")
     for v in variants[1:]:

@@ -24,6 +24,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from common import block, worker  # noqa: E402  (standard library only)
+
 from oymb.kernels import MODE, PINNED  # noqa: E402  (standard library only: loads no torch, no numpy)
 
 GOAL = 1.05
@@ -50,15 +52,7 @@ for line in sys.stdin:
 
 
 def user(first: str, args, env: dict) -> subprocess.Popen:
-    code = USER.format(first=first, steps=args.steps, warmup=args.warmup)
-    return subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            text=True, env=env)
-
-
-def block(process: subprocess.Popen) -> float:
-    process.stdin.write("go\n")
-    process.stdin.flush()
-    return json.loads(process.stdout.readline())["seconds"]
+    return worker(USER.format(first=first, steps=args.steps, warmup=args.warmup), env)
 
 
 def main() -> None:

@@ -22,7 +22,6 @@ from __future__ import annotations
 import oymb  # noqa: F401  (first: it fixes the float kernels before torch and numpy load)
 
 # isort: on
-import argparse
 import json
 import os
 import subprocess
@@ -31,6 +30,7 @@ import time
 
 import numpy as np
 import torch
+from common import block_parser, seconds_per_step
 
 from oymb.kernels import MODE, PINNED, kernel_settings
 from oymb.training.config import TrainConfig
@@ -84,26 +84,14 @@ def bmm_flops(a: torch.Tensor, b: torch.Tensor, *rest) -> int:
     return 2 * batch * rows * inner * b.shape[-1]
 
 
-def steps(trainer: LockstepTrainer, count: int) -> float:
-    """Seconds per step over ``count`` steps."""
-    started = time.perf_counter()
-    for _ in range(count):
-        trainer.step()
-    return (time.perf_counter() - started) / count
-
-
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=15, help="runs per variant (agents = 2 x runs)")
-    parser.add_argument("--warmup", type=int, default=300)
-    parser.add_argument("--blocks", type=int, default=7)
-    parser.add_argument("--steps", type=int, default=100, help="steps per timed block")
+    parser = block_parser(__doc__.splitlines()[0])
     args = parser.parse_args()
     torch.set_num_threads(1)
     settings = kernel_settings()
     agents = 2 * args.runs
     trainer = LockstepTrainer(TrainConfig("lunarlander", runs=args.runs))
-    steps(trainer, args.warmup)
+    seconds_per_step(trainer, args.warmup)
     plain_bmm, plain_env = torch.bmm, trainer.envs.step
     gemm, env, box2d = Timed(plain_bmm, bmm_flops), Timed(plain_env), Timed(None)
     bare = [e.unwrapped for e in trainer.envs.envs]
@@ -116,12 +104,12 @@ def main() -> None:
 
     wrapped, plain = [], []
     for _ in range(args.blocks):
-        plain.append(steps(trainer, args.steps))
+        plain.append(seconds_per_step(trainer, args.steps))
         torch.bmm, trainer.envs.step = gemm, env
         for e in bare:
             e.step = box2d_step(e)
         try:
-            wrapped.append(steps(trainer, args.steps))
+            wrapped.append(seconds_per_step(trainer, args.steps))
         finally:
             torch.bmm, trainer.envs.step = plain_bmm, plain_env
             for e in bare:

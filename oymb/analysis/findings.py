@@ -352,6 +352,22 @@ def comparison(row) -> str:
     return f"{NAMES.get(row.variant, row.variant)} / {NAMES.get(row.baseline, row.baseline)}"
 
 
+SHOWN = {
+    "comparison": comparison,
+    "estimate [95% CI]": estimate,
+    "retested_by": lambda r: r.retested_by or "-",
+}
+"""The columns a rendered table derives from a findings row, by name."""
+
+
+def view(rows: pd.DataFrame, *columns: str) -> pd.DataFrame:
+    """``rows`` as a rendered table shows them: each of ``columns`` a findings column, or one that
+    ``SHOWN`` derives from the row."""
+    return pd.DataFrame(
+        {c: [SHOWN[c](r) for r in rows.itertuples()] if c in SHOWN else rows[c].to_numpy() for c in columns}
+    )
+
+
 def answer(table: pd.DataFrame) -> pd.DataFrame:
     """REPORT's answer: every registered comparison by training successes, one per row, grouped
     by verdict (helps, at least as well, hurts, inconclusive), with the leads it retested and their
@@ -360,19 +376,11 @@ def answer(table: pd.DataFrame) -> pd.DataFrame:
     order = {"helps": 0, "at least as well": 1, "hurts": 2, "inconclusive": 3}
     chosen = chosen.assign(_o=chosen.verdict.map(order)).sort_values("_o", kind="stable")
     leads = table[table.retested_by != ""].groupby("retested_by").key.apply(lambda k: ", ".join(k))
-    return pd.DataFrame(
-        {
-            "verdict": chosen.verdict,
-            "task": chosen.task,
-            "agent": chosen.agent,
-            "comparison": [comparison(r) for r in chosen.itertuples()],
-            "estimate [95% CI]": [estimate(r) for r in chosen.itertuples()],
-            "runs": chosen.runs,
-            "predicted": chosen.predicted,
-            "standing": chosen.standing,
-            "leads it retests": [leads.get(k, "-") for k in chosen.key],
-            "key": chosen.key,
-        }
+    shown = view(
+        chosen, "verdict", "task", "agent", "comparison", "estimate [95% CI]", "runs", "predicted", "standing"
+    )
+    return shown.assign(
+        **{"leads it retests": [leads.get(k, "-") for k in chosen.key], "key": chosen.key.to_numpy()}
     )
 
 
@@ -429,21 +437,19 @@ def open_questions(table: pd.DataFrame) -> pd.DataFrame:
 
 def study_table(table: pd.DataFrame, study: str) -> pd.DataFrame:
     """One study's comparisons, for its page: estimate, verdict and standing by key."""
-    rows = table[table.study == study]
-    return pd.DataFrame(
-        {
-            "cell": rows.cell,
-            "task": rows.task,
-            "agent": rows.agent,
-            "comparison": [comparison(r) for r in rows.itertuples()],
-            "runs": rows.runs,
-            "estimate [95% CI]": [estimate(r) for r in rows.itertuples()],
-            "p_holm": rows.p_holm,
-            "verdict": rows.verdict,
-            "standing": rows.standing,
-            "retested_by": rows.retested_by.replace("", "-"),
-            "key": rows.key,
-        }
+    return view(
+        table[table.study == study],
+        "cell",
+        "task",
+        "agent",
+        "comparison",
+        "runs",
+        "estimate [95% CI]",
+        "p_holm",
+        "verdict",
+        "standing",
+        "retested_by",
+        "key",
     )
 
 
@@ -473,21 +479,20 @@ OUTCOMES = ("confirmed", "not confirmed", "contradicted")
 def leads_table(table: pd.DataFrame) -> pd.DataFrame:
     """Every decided comparison that is not registered (a lead), one per row, with its standing."""
     rows = table[(table.kind != "confirmatory") & (table.verdict != "inconclusive")]
-    return pd.DataFrame(
-        {
-            "study": rows.study,
-            "kind": rows.kind,
-            "task": rows.task,
-            "agent": rows.agent,
-            "settings": rows.settings,
-            "comparison": [comparison(r) for r in rows.itertuples()],
-            "estimate [95% CI]": [estimate(r) for r in rows.itertuples()],
-            "runs": rows.runs,
-            "verdict": rows.verdict,
-            "standing": rows.standing,
-            "retested_by": rows.retested_by.replace("", "-"),
-            "key": rows.key,
-        }
+    return view(
+        rows,
+        "study",
+        "kind",
+        "task",
+        "agent",
+        "settings",
+        "comparison",
+        "estimate [95% CI]",
+        "runs",
+        "verdict",
+        "standing",
+        "retested_by",
+        "key",
     )
 
 
