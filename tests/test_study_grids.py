@@ -12,6 +12,10 @@ from oymb.experiments.study import StudyError, arm_name, listing, load_hypothese
 
 CONFIRM = ROOT / "studies" / "confirm.toml"
 
+SB3_DQN = {"learning_rate": "5e-4", "batch_size": 32, "buffer_size": 100000, "learning_starts": 100,
+           "gradient_steps": 2, "train_freq": 1, "exploration_final_eps": 0.02, "target_update_interval": 500}
+"""The registered difficulty cells' DQN settings."""
+
 DIFFICULTY = """
 [grids.N-bitflip]
 name = "N-bitflip-{n_bits}-{her_strategy}"
@@ -26,16 +30,7 @@ timesteps = 10000
 her_k = 4
 lam = 0.25
 seed = 10000
-
-[grids.N-bitflip.algo_kwargs]
-learning_rate = 5e-4
-batch_size = 32
-buffer_size = 100000
-learning_starts = 100
-gradient_steps = 2
-train_freq = 1
-exploration_final_eps = 0.02
-target_update_interval = 500
+algo_kwargs = {ALGO}
 
 [grids.N-bitflip.product]
 env_kwargs = [
@@ -43,7 +38,8 @@ env_kwargs = [
     { n_bits = 15, max_steps = 15 }, { n_bits = 18, max_steps = 18 },
 ]
 her_strategy = ["final", "future"]
-"""
+""".replace(
+    "{ALGO}", "{ " + ", ".join(f"{k} = {v}" for k, v in SB3_DQN.items()) + " }")
 
 
 def test_a_grid_gives_the_registered_difficulty_cells_exactly(tmp_path):

@@ -463,8 +463,7 @@ def outcome_table(table: pd.DataFrame, study: str) -> pd.DataFrame:
             {
                 "hypothesis": hypothesis,
                 "family": group.family.iloc[0],
-                "comparisons": len(group),
-                **{v: int((group.verdict == v).sum()) for v in VERDICTS},
+                **verdict_counts(group),
                 "predicted": ", ".join(dict.fromkeys(group.predicted)),
                 **{s: int((group.standing == s).sum()) for s in OUTCOMES},
             }
@@ -474,6 +473,11 @@ def outcome_table(table: pd.DataFrame, study: str) -> pd.DataFrame:
 
 VERDICTS = ("helps", "at least as well", "hurts", "inconclusive")
 OUTCOMES = ("confirmed", "not confirmed", "contradicted")
+
+
+def verdict_counts(group: pd.DataFrame) -> dict:
+    """How many comparisons ``group`` holds, and how many of them reached each verdict."""
+    return {"comparisons": len(group), **{v: int((group.verdict == v).sum()) for v in VERDICTS}}
 
 
 def leads_table(table: pd.DataFrame) -> pd.DataFrame:
@@ -504,8 +508,7 @@ def tally(table: pd.DataFrame) -> pd.DataFrame:
             {
                 "study": study,
                 "kind": group.kind.iloc[0],
-                "comparisons": len(group),
-                **{v: int((group.verdict == v).sum()) for v in VERDICTS},
+                **verdict_counts(group),
                 "retested": int((group.retested_by != "").sum())
                 if group.kind.iloc[0] != "confirmatory"
                 else "-",
