@@ -30,7 +30,7 @@ LONGEST_FIRST = {
     "test_zoo.py": 200, "test_make.py": 150, "test_study_cluster.py": 145, "test_fingerprint.py": 135,
     "test_reference.py": 135, "test_one_pool.py": 120, "test_readme.py": 115, "test_why.py": 100,
     "test_trainer.py": 85, "test_study_embedded.py": 78, "test_plugin.py": 70, "test_multi_goal.py": 60,
-    "test_study.py": 60, "test_capped.py": 57, "test_instruments.py": 52,
+    "test_study.py": 60, "test_capped.py": 57, "test_instruments.py": 52, "test_committed.py": 50,
 }
 SPLIT = {"test_readme.py", "test_study_embedded.py", "test_fingerprint.py"}
 
