@@ -211,11 +211,15 @@ FILED_CONTRADICTIONS = [
     ("percent", "4.3%"),
     ("number", "0.91 under HER"),
     ("percent", "the PointMazes reached 90% and did not hold it"),
+    ("number", "batch share 0.223, 0.193, 0.169 and 0.138"),
+    ("number", "HER's batches are sparsest on MountainCar (0.00214)"),
+    ("number", "The other candidates order it less (|rho| at most 0.191)"),
 ]
 """What the findings issue listed as contradicted by a table, as the checks report it in the REPORT
-it was filed against (with README's "35.6x" below): eleven of its twelve. The twelfth, three
-sections reading one rank correlation three ways, is a judgement across sections the checks cannot
-make; it was fixed by hand (REPORT quotes the rho once, with its table)."""
+it was filed against (with README's "35.6x" below). The three sections that read one rank
+correlation three ways are each reported for numbers that name no table they come from: that they
+contradict each other is a judgement across sections the checks cannot make, and REPORT now quotes
+the rho once, with its table."""
 
 
 def test_the_checks_find_the_contradictions_the_issue_listed(committed):
