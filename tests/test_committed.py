@@ -229,9 +229,26 @@ def committed(name: str) -> pd.DataFrame:
     return pd.read_csv(DATA / "tables" / f"{name}.csv")
 
 
+
+# Two halves of the file for the two workers of make test (conftest groups a file's tests on one
+# worker): the why-study with the studies whose cells its gains read, and the rest; each half
+# reads a study's cells once.
+WITH_WHY = {"why", "beyond", "fidelity", "sb3", RESULTS, "why-pilot"}
+
+
+def half(study: str) -> pytest.MarkDecorator:
+    return pytest.mark.xdist_group(f"test_committed.py:{'why' if study in WITH_WHY else 'rest'}")
+
+
+def by_study(values: list) -> list:
+    """``values`` (studies, or tuples led by one) as parameters, each in its study's half."""
+    rows = [v if isinstance(v, tuple) else (v,) for v in values]
+    return [pytest.param(*row, marks=half(row[0])) for row in rows]
+
+
 # ---- what every study's record holds
 
-@pytest.mark.parametrize("study", STUDIES)
+@pytest.mark.parametrize("study", by_study(STUDIES))
 def test_every_cell_is_committed_from_one_clean_commit_at_its_seeds_runs_kernels_and_the_files_hash(study):
     path, out, cell_list = path_of(study), record_of(study), design(study)
     assert list(cells(study)) == [cell.name for cell in cell_list]  # every cell committed, rows verified
@@ -282,7 +299,10 @@ def test_no_two_studies_share_a_seed_base_but_the_first_ones_at_0():
         {study: base for study, base in SEED_BASES.items() if study in HEADERS}
 
 
-@pytest.mark.parametrize("study", [s for s in STUDIES if HEADERS[s].kind == "confirmatory" or s in FIXED])
+REGISTERED = [s for s in STUDIES if HEADERS[s].kind == "confirmatory" or s in FIXED]
+
+
+@pytest.mark.parametrize("study", by_study(REGISTERED))
 def test_the_study_file_was_registered_before_any_of_its_data_and_never_changed(study):
     sessions = json.loads((record_of(study) / "study.json").read_text())["sessions"]
     ran = tuple(session["provenance"]["git_commit"] for session in sessions)
@@ -290,8 +310,10 @@ def test_the_study_file_was_registered_before_any_of_its_data_and_never_changed(
     assert_fixed_before_its_data(f"studies/{path_of(study).name}", folder, also=ran)
 
 
-@pytest.mark.parametrize(("study", "name"), [(s, t) for s in [*STUDIES, RESULTS] for t in tables_of(s)
-                                             if t not in NOT_RECOMPUTED])
+TABLES = [(s, t) for s in [*STUDIES, RESULTS] for t in tables_of(s) if t not in NOT_RECOMPUTED]
+
+
+@pytest.mark.parametrize(("study", "name"), by_study(TABLES))
 def test_every_table_is_recomputed_from_the_cells_and_equals_the_committed_one(study, name):
     made = recomputed(study)
     assert name in made, f"no recomputation of {name} here for the notebook {HEADERS[study].notebook}"
@@ -301,7 +323,7 @@ def test_every_table_is_recomputed_from_the_cells_and_equals_the_committed_one(s
         assert_same_table(committed(name), made[name], name)
 
 
-@pytest.mark.parametrize("study", [*STUDIES, RESULTS])
+@pytest.mark.parametrize("study", by_study([*STUDIES, RESULTS]))
 def test_a_table_recomputed_but_not_in_the_header_is_empty_and_not_committed(study):
     for name, table in recomputed(study).items():
         if name not in tables_of(study):  # HER alone (a zoo pilot): no comparison, and none left from before
@@ -313,7 +335,7 @@ def test_only_the_named_tables_are_not_recomputed():
     assert set(NOT_RECOMPUTED) == {"sb3_bitflip", "confirm_difficulty"}  # no other table goes unchecked
 
 
-@pytest.mark.parametrize("study", [*STUDIES, RESULTS])
+@pytest.mark.parametrize("study", by_study([*STUDIES, RESULTS]))
 def test_report_shows_every_table_verbatim_and_every_figure(study):
     if study == RESULTS:
         assert_report_shows(("results", "table2_hyperparameters", "table1_lidar", "sb3_bitflip"))
@@ -323,6 +345,7 @@ def test_report_shows_every_table_verbatim_and_every_figure(study):
 
 # ---- the paper-scale results
 
+@half(RESULTS)
 def test_results_every_task_is_committed_at_paper_scale_with_provenance_from_one_commit():
     commits = set()
     for name in PAPER_TASKS:
@@ -352,7 +375,7 @@ KEEPS_HALF = "rule-keeps-half"
 """confirm-2's hypothesis whose baseline is the midpoint of the box and HER."""
 
 
-@pytest.mark.parametrize("study", [s for s in JUDGED if s in HEADERS])
+@pytest.mark.parametrize("study", by_study([s for s in JUDGED if s in HEADERS]))
 def test_every_registered_comparison_is_judged_once_with_its_runs_by_holm_and_the_decision_rule(study):
     table, hypotheses = verdicts(study), load_hypotheses(path_of(study))
     runs = {cell.name: cell.config.runs for cell in design(study)}
@@ -383,7 +406,7 @@ def test_every_registered_comparison_is_judged_once_with_its_runs_by_holm_and_th
                              "hurts" if hurts else "inconclusive"), (r.cell, r.variant, r.baseline)
 
 
-@pytest.mark.parametrize("study", ["why", "why-rule"])
+@pytest.mark.parametrize("study", by_study(["why", "why-rule"]))
 def test_every_arm_of_every_cell_is_evaluated_greedily(study):
     for name, (_, diagnostics) in cells(study).items():
         for variant in next(c for c in design(study) if c.name == name).config.variants:
@@ -392,6 +415,7 @@ def test_every_arm_of_every_cell_is_evaluated_greedily(study):
 
 # ---- study by study
 
+@half("confirm")
 def test_confirm_a_permutation_p_and_a_ratio_straight_from_scipy():
     row = verdicts("confirm").iloc[0]
     by = confirm_report.finals(frames("confirm")[row.cell])
@@ -403,6 +427,7 @@ def test_confirm_a_permutation_p_and_a_ratio_straight_from_scipy():
     assert row.p_value == pytest.approx(p, rel=1e-9)
 
 
+@half("confirm")
 def test_confirm_difficulty_is_the_oymb_her_verdicts_beside_random_play():
     table, difficulty = committed("confirm_verdicts"), committed("confirm_difficulty")
     oymb_her = table[(table.variant == "oymb") & (table.baseline == "her")].reset_index(drop=True)
@@ -415,6 +440,7 @@ def test_confirm_difficulty_is_the_oymb_her_verdicts_beside_random_play():
     assert shown == confirm_report.random_play(bitflip)
 
 
+@half("confirm")
 def test_confirm_aggregates_are_the_interquartile_means_of_each_familys_success_rates():
     shown, every = committed("confirm_aggregates").set_index(["family", "variant"]), frames("confirm")
     for h in load_hypotheses(path_of("confirm")):
@@ -427,11 +453,13 @@ def test_confirm_aggregates_are_the_interquartile_means_of_each_familys_success_
             assert row.iqm_ci_low <= row.iqm <= row.iqm_ci_high
 
 
+@half("confirm")
 def test_confirm_is_the_reports_first_study():
     report = (ROOT / "REPORT.md").read_text()
     assert report.index("## The confirmatory study") < report.index("## Beyond the paper")
 
 
+@half("confirm")
 def test_confirm_record_is_refused_when_its_study_file_or_a_cell_changed(tmp_path):
     record, study = tmp_path / "confirm", tmp_path / "confirm.toml"
     shutil.copytree(DATA / "confirm", record)
@@ -444,6 +472,7 @@ def test_confirm_record_is_refused_when_its_study_file_or_a_cell_changed(tmp_pat
         check_record(path_of("confirm"), record)
 
 
+@half("confirm-2")
 def test_confirm_2_design_section_is_as_registered():
     fixed = git("log", "--diff-filter=A", "--format=%H", "--", "studies/confirm-2.toml")
     design_then = git("show", f"{fixed}:docs/design.md")
@@ -451,6 +480,7 @@ def test_confirm_2_design_section_is_as_registered():
     assert section in (ROOT / "docs" / "design.md").read_text()  # the section as registered, unchanged
 
 
+@half("confirm-2")
 def test_confirm_2_keeps_half_ratio_is_the_rule_over_the_midpoint_of_the_box_and_her():
     row = verdicts("confirm-2")[verdicts("confirm-2").hypothesis == KEEPS_HALF].iloc[0]
     final = confirm_report.finals(frames("confirm-2")[row.cell])
@@ -458,17 +488,20 @@ def test_confirm_2_keeps_half_ratio_is_the_rule_over_the_midpoint_of_the_box_and
     assert row.ratio == pytest.approx(final["oymb-capped"].mean() / midpoint.mean(), rel=1e-9)
 
 
+@half("confirm-2")
 def test_confirm_2_each_outcome_follows_its_lead_and_verdict():
     for r in recomputed("confirm-2")["confirm_2_outcomes"].itertuples():
         assert r.outcome == confirm2.outcome(r.hypothesis, r.verdict)
 
 
+@half("why")
 def test_why_gains_span_the_paper_confirm_and_why_and_every_cell_is_why_every_cell():
     assert set(recomputed("why")["why_gains"].study) >= {"paper", "confirm", "why"}
     shared = every_cell()  # what the why notebook reads, from the cells read once here
     assert list(shared) == list(why.every_runner(DATA, ROOT))
 
 
+@half("why-rule")
 def test_why_rule_every_cell_runs_three_arms_of_12_runs():
     for cell in design("why-rule"):
         assert set(cell.config.variants) == {"her", "oymb", "oymb-capped"}, cell.name
@@ -478,7 +511,7 @@ def test_why_rule_every_cell_runs_three_arms_of_12_runs():
 ZOO = [s for s in STUDIES if HEADERS[s].notebook == "notebooks/zoo.ipynb"]
 
 
-@pytest.mark.parametrize("study", ZOO)
+@pytest.mark.parametrize("study", by_study(ZOO))
 def test_zoo_every_cell_trains_its_seeds_in_whole_episodes_to_its_budget_and_evaluates_on_time(study):
     for cell in design(study):
         frame = frames(study)[cell.name]
@@ -492,7 +525,7 @@ def test_zoo_every_cell_trains_its_seeds_in_whole_episodes_to_its_budget_and_eva
         assert (evals.size() == budget // cell.config.eval_freq).all() and (evals.max() == budget).all()
 
 
-@pytest.mark.parametrize("study", ZOO)
+@pytest.mark.parametrize("study", by_study(ZOO))
 def test_zoo_runs_and_comparison_by_hand(study):
     prefix, every = HEADERS[study].prefix, frames(study)
     runs, comparison = recomputed(study)[f"{prefix}_runs"], recomputed(study)[f"{prefix}_comparison"]
