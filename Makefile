@@ -153,13 +153,14 @@ reproduce: data/all findings
 # what the project knows (REPORT.md, "The answer"): data/tables/findings.{csv,md} from every
 # study's verdict tables, REPORT.md's rendered tables and the study pages (docs/studies/), a job
 # decided by content as the notebooks are: it reruns when a table, a study file, REPORT.md or its
-# code changed
+# code changed (the pages are not in its record, since a new study's page first appears in the job:
+# tests/test_report_text.py holds them to what the code writes)
 FINDINGS_READS = $(filter-out data/tables/findings.csv,$(wildcard data/tables/*.csv)) $(wildcard studies/*.toml) \
 	oymb/analysis/findings.py oymb/analysis/pages.py oymb/analysis/report.py oymb/analysis/why.py \
 	oymb/analysis/confirm2.py oymb/experiments/studies.py oymb/experiments/study.py
 data/.make/findings.stale: FORCE
 	+@$(FRESH) check $@ --inputs $(FINDINGS_READS) --outputs data/tables/findings.csv data/tables/findings.md \
-		REPORT.md $(wildcard docs/studies/*.md) --
+		REPORT.md --
 data/tables/findings.csv: data/.make/findings.stale | $(STAMP)
 	$(PY) -m oymb.analysis.findings --root data --render REPORT.md
 	$(PY) -m oymb.analysis.pages --root data --out docs/studies

@@ -62,9 +62,9 @@ def files(root: Path) -> dict[str, bytes]:
 def test_a_new_sampler_with_its_own_setting_leaves_every_committed_result_valid(tmp_path):
     copy = tmp_path / "repo"
     copy.mkdir()
-    for name in ("oymb", "notebooks", "studies", "data"):
+    for name in ("oymb", "notebooks", "studies", "data", "docs"):
         shutil.copytree(REPO / name, copy / name, ignore=shutil.ignore_patterns("__pycache__"))
-    for name in ("Makefile", "pyproject.toml"):
+    for name in ("Makefile", "pyproject.toml", "REPORT.md"):  # REPORT.md: the findings job's output
         shutil.copy(REPO / name, copy / name)
     (copy / "venv").mkdir()
     (copy / "venv" / ".installed").touch()  # newer than pyproject.toml: no install

@@ -11,6 +11,7 @@ run, ``record`` writes its record. docs/design.md, "Make and results", says why.
 
     python oymb/experiments/freshness.py check STAMP --inputs FILE... --outputs FILE... -- PARAMETER...
     python oymb/experiments/freshness.py record STAMP
+    python oymb/experiments/freshness.py forget INPUT RECORD...   (an input its jobs no longer read)
 
 Standard library only, like ``oymb/experiments/provenance.py``: make runs it with any Python 3 and it
 imports no training code.
@@ -112,6 +113,19 @@ def record(stamp: Path) -> Path:
     return path
 
 
+def forget(record_file: Path, path: str) -> bool:
+    """Drop ``path`` from the inputs the record ``record_file`` lists (a job that no longer reads it:
+    its outputs, made when the file was as recorded, stay current). True if it was listed."""
+    made = read_json(Path(record_file))
+    if made is None:
+        raise ValueError(f"{record_file}: not a job record")
+    if path not in made.get("inputs", {}):
+        return False
+    del made["inputs"][path]
+    write_json(Path(record_file), made)
+    return True
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="oymb/experiments/freshness.py", description=__doc__.split("\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
@@ -121,6 +135,9 @@ def main(argv: list[str] | None = None) -> int:
     checking.add_argument("--outputs", nargs="*", default=[])
     recording = commands.add_parser("record", help="record what made the outputs of STAMP's job")
     recording.add_argument("stamp", type=Path)
+    forgetting = commands.add_parser("forget", help="drop an input the jobs of RECORD files no longer read")
+    forgetting.add_argument("input")
+    forgetting.add_argument("records", nargs="+", type=Path)
     argv = sys.argv[1:] if argv is None else argv
     cut = argv.index("--") if "--" in argv else len(argv)  # after it: the job's parameters
     args = parser.parse_args(argv[:cut])
@@ -130,7 +147,11 @@ def main(argv: list[str] | None = None) -> int:
             print(reason, flush=True)
         return 0
     try:
-        record(args.stamp)
+        if args.command == "forget":
+            for path in args.records:
+                print(f"{path}: {'dropped' if forget(path, args.input) else 'does not list'} {args.input}")
+        else:
+            record(args.stamp)
     except ValueError as e:
         print(e, file=sys.stderr)
         return 1

@@ -309,6 +309,10 @@ def _imports(root: Path, source: str) -> list[Path]:
     return found
 
 
+REGISTRY_FILE = Path("oymb") / "core" / "variants.py"
+"""The variants' registry, which a notebook's code may import but whose entries its code file hashes."""
+
+
 def notebook_code(root: Path, notebook: str, analyses: tuple[str, ...] = ()) -> list[str]:
     """The code a notebook job reads: the modules its code cells import and those of its
     ``analyses``, and, within ``oymb/analysis/``, every module those import in turn (the
@@ -326,7 +330,9 @@ def notebook_code(root: Path, notebook: str, analyses: tuple[str, ...] = ()) -> 
         seen.add(file)
         if file.parent == root / "oymb" / "analysis":
             todo += _imports(root, file.read_text())
-    return sorted(p.relative_to(root).as_posix() for p in seen)
+    # the registry is read entry by entry, through the job's code file (its variants' entries):
+    # adding or changing another variant leaves this notebook current (docs/design.md, "Adding a sampler")
+    return sorted(p.relative_to(root).as_posix() for p in seen if p != root / REGISTRY_FILE)
 
 
 def notebook_defaults(root: Path, notebook: str) -> dict:
