@@ -26,7 +26,8 @@ torch.set_num_threads(1)
 # longest test: only their order matters; a file not listed is short and comes after them, in
 # the order pytest collects it.
 LONGEST_FIRST = {
-    "test_new_study.py": 330, "test_kernels.py": 310, "test_checkpoints.py": 300, "test_sb3.py": 300, "test_reliability.py": 250,
+    "test_new_study.py": 330, "test_kernels.py": 310, "test_checkpoints.py": 300, "test_sb3.py": 300,
+    "test_reliability.py": 250,
     "test_zoo.py": 200, "test_make.py": 150, "test_study_cluster.py": 145, "test_fingerprint.py": 135,
     "test_reference.py": 135, "test_one_pool.py": 120, "test_readme.py": 115, "test_why.py": 100,
     "test_trainer.py": 85, "test_study_embedded.py": 78, "test_plugin.py": 70, "test_multi_goal.py": 60,
