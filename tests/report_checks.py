@@ -25,8 +25,9 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
+
+from oymb.analysis import findings as findings_table
 
 NUMBER = r"\d[\d,]*(?:\.\d+)?(?:e[+-]?\d+)?"
 INTERVAL = re.compile(rf"(?<![\w.])({NUMBER})x? \[({NUMBER}), ({NUMBER})\]")
@@ -63,9 +64,13 @@ class Problem:
 
 
 def fmt(value) -> str:
-    """A value as the tables print it."""
-    value = float(value)
-    return "nan" if np.isnan(value) else f"{value:.3g}"
+    """A value as the tables print it (``oymb.analysis.findings.number``, on a number)."""
+    return findings_table.number(float(value))
+
+
+def estimate_of(row) -> tuple[str, str, str]:
+    """A findings row's ratio and interval as the tables print them."""
+    return fmt(row.ratio), fmt(row.ratio_ci_low), fmt(row.ratio_ci_high)
 
 
 def plain(number: str) -> str:
@@ -131,9 +136,6 @@ class Checker:
         self.cells = set(findings.cell)
         self.settings = {fmt(v) for v in SETTINGS}
         self.keys = set(findings.key)
-        self.estimates = [
-            (fmt(r.ratio), fmt(r.ratio_ci_low), fmt(r.ratio_ci_high)) for r in findings.itertuples()
-        ]
 
     def references(self, text: str) -> pd.DataFrame | None:
         """The findings rows a sentence names (by key, else by cell), or None where it names none."""
@@ -181,7 +183,7 @@ class Checker:
         standing."""
         row = self.findings[self.findings.key == key].iloc[0]
         text = " | ".join(cells)
-        estimate = (fmt(row.ratio), fmt(row.ratio_ci_low), fmt(row.ratio_ci_high))
+        estimate = estimate_of(row)
         shown = [tuple(plain(v) for v in found) for found in INTERVAL.findall(text)]
         if row.ratio_ci_low == row.ratio_ci_low and estimate not in shown:
             problems.append(Problem(line, "interval", f"{key}'s row does not print {estimate}: {text}"))
@@ -203,7 +205,7 @@ class Checker:
         tables = self.named_tables(flat)
         for values in quoted:
             estimate = tuple(plain(v) for v in values)
-            rows = pool[[e == estimate for e in self._estimates(pool)]]
+            rows = pool[[e == estimate for e in [estimate_of(r) for r in pool.itertuples()]]]
             shown = f"{values[0]}x [{values[1]}, {values[2]}]"
             if len(rows):
                 matched.append(rows)
@@ -358,9 +360,6 @@ class Checker:
                         f"{', '.join(decided.key)} is {decided.verdict.iloc[0]}",
                     )
                 )
-
-    def _estimates(self, rows: pd.DataFrame) -> list[tuple[str, str, str]]:
-        return [(fmt(r.ratio), fmt(r.ratio_ci_low), fmt(r.ratio_ci_high)) for r in rows.itertuples()]
 
     def _printed(self, estimate: tuple[str, ...], tables: list[str] | None = None) -> bool:
         """Whether some table (of ``tables``, else any) prints ``estimate`` in consecutive columns."""

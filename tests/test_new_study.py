@@ -10,6 +10,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from oymb.experiments.studies import study_headers
+
 ROOT = Path(__file__).resolve().parents[1]
 
 NEW = """[study]
@@ -38,23 +40,6 @@ cells = ["N-bitflip-8", "N-bitflip-8-lam-0.5"]
 compare = [["oymb", "her"]]
 """
 
-TARGETS = [
-    "reproduce",
-    "study",
-    "confirm",
-    "confirm-2",
-    "fidelity",
-    "why-pilot",
-    "why",
-    "why-rule",
-    "zoo",
-    "zoo-compare",
-    "zoo-umaze",
-    "zoo-maze-pilot",
-    "zoo-task-pilot",
-    "zoo-continuing-pilot",
-    "new",
-]
 
 
 def run(clone: Path, *command: str, env: dict) -> str:
@@ -123,7 +108,9 @@ def test_make_trains_renders_and_reports_a_new_study_and_leaves_every_other_targ
     )
     assert re.search(r"\b[1-9]\d* passed", tested) and "failed" not in tested, tested
     # nothing else has anything to do: no training, no notebook, no findings
-    planned = run(clone, "make", "-n", *TARGETS, env=env)
+    targets = ["reproduce", *(h.target for h in study_headers(clone / "studies"))]  # "new" among them
+    assert "new" in targets
+    planned = run(clone, "make", "-n", *targets, env=env)
     recipes = [
         line
         for line in planned.splitlines()
