@@ -13,11 +13,14 @@ include build/kernels.mk
 # and figures. A code file (build/code/NAME.txt, oymb/experiments/provenance.py) lists the code of
 # a lockstep job of some variants, as the results' fingerprint hashes it: the trainer's sources,
 # those variants' samplers and their registry entries (not the registry's whole file), so adding
-# or changing a sampler reruns only the jobs that train it. Rewritten only when it changes.
-code_file = $(shell $(PYTHON) oymb/experiments/provenance.py build/code/$(1).txt $(2))
-TRAINING_SOURCES := $(call code_file,lockstep-paper,her oymb)
-ALL_TRAINING_SOURCES := $(call code_file,lockstep-all,)
-PAPER_ENTRIES := $(call code_file,entries-paper,--entries her oymb)
+# or changing a sampler reruns only the jobs that train it. oymb/experiments/studies.py writes
+# them all, each rewritten only when it changes, with the studies' rules (build/studies.mk, below):
+# one Python start each time make reads this file.
+STUDY_RULES_ERROR := $(shell $(PYTHON) oymb/experiments/studies.py rules build/studies.mk 2>&1 >/dev/null)
+$(if $(STUDY_RULES_ERROR),$(error $(STUDY_RULES_ERROR)))
+TRAINING_SOURCES := build/code/lockstep-paper.txt
+ALL_TRAINING_SOURCES := build/code/lockstep-all.txt
+PAPER_ENTRIES := build/code/entries-paper.txt
 ANALYSIS_SOURCES := oymb/analysis/report.py oymb/analysis/stats.py oymb/analysis/plots.py \
 	oymb/analysis/paper.py oymb/experiments/result_files.py oymb/core/registry.py
 TASKS := lunarlander mountaincar robo-easy robo-medium robo-hard
@@ -194,12 +197,10 @@ build/smoke/notebooks/study.ipynb: notebooks/study.ipynb build/smoke/study/.done
 # <target>` runs its cells on Ray (a second run reuses every finished cell and job; a confirmatory
 # study's record, --record, is checked and never retrained), then renders its notebook, a job as
 # above whose reads and writes come from the study's header. build/studies.mk holds the rules,
-# written from the headers by oymb/experiments/studies.py (rewritten only when they change);
+# written from the headers by oymb/experiments/studies.py (above; rewritten only when they change);
 # study_data(FOLDER) is what make reads of a study's cells, PAPER_RESULTS the paper-scale results.
 study_data = $(sort $(wildcard $(1)/*/*.csv.gz $(1)/*/*.json))
 PAPER_RESULTS := $(foreach t,$(TASKS),data/results/$(t).csv.gz data/results/$(t).json data/results/$(t).diagnostics.csv.gz)
-STUDY_RULES_ERROR := $(shell $(PYTHON) oymb/experiments/studies.py rules build/studies.mk 2>&1 >/dev/null)
-$(if $(STUDY_RULES_ERROR),$(error $(STUDY_RULES_ERROR)))
 include build/studies.mk
 
 .PHONY: data/all build/smoke/all

@@ -19,6 +19,7 @@ imports nothing but the standard library.
 from __future__ import annotations
 
 import ast
+import functools
 import hashlib
 import importlib.util
 import os
@@ -49,8 +50,15 @@ def _oymb_imports(path: Path) -> set[str]:
     """The ``oymb`` modules that the source file ``path`` imports (as module names under ``oymb``).
     A module it imports that has no source here (an old flat name such as ``oymb.config``) is an error:
     the walk would miss the code behind it."""
+    return set(_imports_of_text(str(path), path.read_text()))
+
+
+@functools.lru_cache(maxsize=1024)
+def _imports_of_text(path: str, text: str) -> frozenset[str]:
+    """``_oymb_imports`` of a file's text, parsed once a process: make's one process writes
+    every code file, walking the same sources for each."""
     found = set()
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+    for node in ast.walk(ast.parse(text, path)):
         if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             modules, names = [node.module], [f"{node.module}.{a.name}" for a in node.names]
         elif isinstance(node, ast.Import):
@@ -63,7 +71,7 @@ def _oymb_imports(path: Path) -> set[str]:
                     found.add(n.split(".", 1)[1])
                 elif n in modules:
                     raise ImportError(f"{path} imports {n}, which has no source here (an old name?)")
-    return found
+    return frozenset(found)
 
 
 def module_sources(root: str) -> list[Path]:

@@ -9,7 +9,8 @@ study as registered: its cells, seeds, runs and hypotheses. A study's SHA-256, i
 JSON, is taken over that rest alone (``registered_digest``), so a header added to a registered
 study leaves what was registered, and its hash, as it was.
 
-    python oymb/experiments/studies.py rules FILE   # the make rules of every study, rewritten only if changed
+    python oymb/experiments/studies.py rules FILE   # the make rules of every study and the code files
+                                                    # they read, each rewritten only if changed
     python oymb/experiments/studies.py list         # every study: target, kind, record, file
 
 Standard library only, like ``oymb/experiments/freshness.py``: make runs it with any Python 3.11.
@@ -18,6 +19,7 @@ Standard library only, like ``oymb/experiments/freshness.py``: make runs it with
 from __future__ import annotations
 
 import ast
+import functools
 import hashlib
 import json
 import re
@@ -291,9 +293,11 @@ def _module_file(root: Path, dotted: str) -> Path | None:
     return None
 
 
-def _imports(root: Path, source: str) -> list[Path]:
+@functools.lru_cache(maxsize=1024)
+def _imports(root: Path, source: str) -> tuple[Path, ...]:
     """The package's modules that ``source`` imports (``from oymb.a import b`` names module
-    ``oymb/a/b.py`` where it is one, else ``oymb/a.py``); package ``__init__`` files left out."""
+    ``oymb/a/b.py`` where it is one, else ``oymb/a.py``); package ``__init__`` files left out.
+    Parsed once a process: the studies' notebooks import the same modules."""
     found = []
     for node in ast.walk(ast.parse(source)):
         names = []
@@ -306,7 +310,7 @@ def _imports(root: Path, source: str) -> list[Path]:
             file = _module_file(root, name) if name.split(".")[0] == "oymb" else None
             if file is not None and file.name != "__init__.py":
                 found.append(file)
-    return found
+    return tuple(found)
 
 
 REGISTRY_FILE = Path("oymb") / "core" / "variants.py"
@@ -320,7 +324,7 @@ def notebook_code(root: Path, notebook: str, analyses: tuple[str, ...] = ()) -> 
     cells = json.loads((root / notebook).read_text())["cells"]
     source = "\n".join("".join(c["source"]) for c in cells if c["cell_type"] == "code")
     python = "\n".join(line for line in source.splitlines() if not line.lstrip().startswith(("%", "!")))
-    todo = _imports(root, python)
+    todo = list(_imports(root, python))
     todo += [root / "oymb" / "analysis" / f"{a.split('.')[0]}.py" for a in analyses]
     seen: set[Path] = set()
     while todo:
@@ -391,8 +395,8 @@ def rules(folder: Path | str = "studies") -> str:
     target (train, render, then bring the findings and REPORT.md's tables up to date: ``make
     findings``), and its notebook job (``notebook_job``), whose inputs (the
     notebook, the study files it reads, the code, the cells) and outputs (its tables and figures)
-    are derived from its header. Uses the Makefile's ``job``, ``code_file``, ``study_data`` and
-    ``PAPER_RESULTS``."""
+    are derived from its header. Uses the Makefile's ``job``, ``study_data`` and ``PAPER_RESULTS``;
+    the code files it names are ``write_code_files``'."""
     folder = Path(folder)
     headers = {h.name: h for h in study_headers(folder)} if folder.is_dir() else {}  # a copy without studies
     out = ["# made by oymb/experiments/studies.py from the headers of studies/*.toml: do not edit"]
@@ -414,7 +418,7 @@ def rules(folder: Path | str = "studies") -> str:
         job = notebook_job(h, headers)
         file = job.sources[0]
         train = "--record" if h.kind == "confirmatory" else "$(STUDY_ARGS)"
-        inputs = [file, *job.sources[1:], f"$(call code_file,{job.code_file},--study {file})",
+        inputs = [file, *job.sources[1:], f"build/code/{job.code_file}.txt",
                   *(f"$(call study_data,{d})" for d in job.data), *(["$(PAPER_RESULTS)"] * job.results)]
         out += ["", f"# {h.kind}: {file}, into {h.record}",
                 f"{h.target}: | $(STAMP)",
@@ -435,10 +439,37 @@ def write_rules(path: Path, folder: Path | str = "studies") -> Path:
     return path
 
 
+GENERAL_CODE_FILES = {"lockstep-paper": ("her", "oymb"), "lockstep-all": None,
+                      "entries-paper": ("her", "oymb")}
+"""The Makefile's own code files: the paper pipeline's training code (its variants), any lockstep
+job's (the smoke study's) and the paper's registry entries alone (what its report names)."""
+
+
+def write_code_files(folder: Path | str = "studies", out: Path | str = "build/code") -> list[Path]:
+    """Every code file make reads (``oymb/experiments/provenance.py``): the general ones and each
+    study's (the variants its cells name), each rewritten only if it changed. One process for all,
+    so that reading the Makefile costs one Python start, not one per study."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_provenance", Path(__file__).with_name("provenance.py"))
+    provenance = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(provenance)  # as a script does: the standard library only
+    out = Path(out)
+    written = [provenance.write_code_file(out / f"{name}.txt", variants, name.startswith("entries"))
+               for name, variants in GENERAL_CODE_FILES.items()]
+    folder = Path(folder)
+    for h in study_headers(folder) if folder.is_dir() else ():
+        if h.target != PIPELINE:
+            written.append(provenance.write_code_file(out / f"{h.target}.txt",
+                                                          provenance.study_variants(h.path) or None))
+    return written
+
+
 def main(argv: list[str]) -> int:
     try:
         if len(argv) == 2 and argv[0] == "rules":
             print(write_rules(Path(argv[1])))
+            write_code_files(out=Path(argv[1]).parent / "code")
             return 0
         if argv == ["list"]:
             print(listing(), end="")
