@@ -14,10 +14,16 @@ include build/kernels.mk
 # a lockstep job of some variants, as the results' fingerprint hashes it: the trainer's sources,
 # those variants' samplers and their registry entries (not the registry's whole file), so adding
 # or changing a sampler reruns only the jobs that train it. oymb/experiments/studies.py writes
-# them all, each rewritten only when it changes, with the studies' rules (build/studies.mk, below):
-# one Python start each time make reads this file.
-STUDY_RULES_ERROR := $(shell $(PYTHON) oymb/experiments/studies.py rules build/studies.mk 2>&1 >/dev/null)
-$(if $(STUDY_RULES_ERROR),$(error $(STUDY_RULES_ERROR)))
+# them all, each rewritten only when it changes, with the studies' rules: build/studies.mk, which
+# make remakes (then reads itself again) only when a study file, a notebook or a source of the
+# package is newer, so that the sub-makes of a study target cost no Python start at all.
+STUDY_RULES_READS := $(wildcard studies/*.toml notebooks/*.ipynb oymb/*.py oymb/*/*.py oymb/*/*/*.py \
+	oymb/*/*/*/*.py)
+build/studies.mk: $(STUDY_RULES_READS)
+	@$(PYTHON) oymb/experiments/studies.py rules $@ >/dev/null
+	@touch -r "$$(ls -t $^ | head -n 1)" $@  # as new as what it read, even one dated ahead of the clock
+build/code/%.txt: | build/studies.mk  # one removed by hand
+	@$(PYTHON) oymb/experiments/studies.py rules build/studies.mk >/dev/null
 TRAINING_SOURCES := build/code/lockstep-paper.txt
 ALL_TRAINING_SOURCES := build/code/lockstep-all.txt
 PAPER_ENTRIES := build/code/entries-paper.txt
