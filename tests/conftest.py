@@ -21,17 +21,15 @@ torch.set_num_threads(1)
 # each file's tests run together on one worker, as under --dist loadfile (they share its module
 # fixtures), but the tests of a file in SPLIT share nothing, each take a minute or more, and
 # spread over both workers; and the workers take the files longest first, so that no long file
-# starts last while the other worker waits for it. The seconds are what --durations gave on a
-# busy 2-core machine (a file's, or in SPLIT its longest test's), test_kernels.py first for its
-# longest test: only their order matters; a file not listed is short and comes after them, in
-# the order pytest collects it.
+# starts last while the other worker waits for it. The seconds are what --durations gave under
+# make pytest on a quiet 2-core machine (a file's, or in SPLIT its longest test's): only their
+# order matters; a file not listed is short and comes after them, in the order pytest collects it.
 LONGEST_FIRST = {
-    "test_new_study.py": 330, "test_kernels.py": 310, "test_checkpoints.py": 300, "test_sb3.py": 300,
-    "test_reliability.py": 250,
-    "test_zoo.py": 200, "test_make.py": 150, "test_study_cluster.py": 145, "test_fingerprint.py": 135,
-    "test_reference.py": 135, "test_one_pool.py": 120, "test_readme.py": 115, "test_why.py": 100,
-    "test_trainer.py": 85, "test_study_embedded.py": 78, "test_plugin.py": 70, "test_multi_goal.py": 60,
-    "test_study.py": 60, "test_capped.py": 57, "test_instruments.py": 52, "test_committed.py": 50,
+    "test_new_study.py": 90, "test_study_cluster.py": 41, "test_kernels.py": 38, "test_why.py": 38,
+    "test_checkpoints.py": 29, "test_plugin.py": 27, "test_zoo.py": 25, "test_reliability.py": 24,
+    "test_committed.py": 21, "test_sb3.py": 21, "test_study_embedded.py": 20, "test_reference.py": 19,
+    "test_readme.py": 18, "test_one_pool.py": 16, "test_trainer.py": 15, "test_instruments.py": 13,
+    "test_fingerprint.py": 11, "test_make.py": 11, "test_capped.py": 9,
 }
 SPLIT = {"test_readme.py", "test_study_embedded.py", "test_fingerprint.py"}
 
