@@ -8,7 +8,6 @@ import os
 import subprocess
 import sys
 
-import pandas as pd
 import pytest
 
 from oymb.experiments.jobs import identity, same_job
@@ -78,7 +77,9 @@ def test_make_starts_every_process_on_the_kernels_of_its_mode(tmp_path, mode):
 
 OUTER = {"ATEN_CPU_CAPABILITY": "default", "MKL_CBWR": "AUTO", "ONEDNN_MAX_CPU_ISA": "SSE41"}
 """Other kernel settings a user's shell may hold: each changes a native job's bytes here."""
-SMALL = ("robo-medium", 2, 6)  # task, runs, episodes: a job whose bytes follow the kernels
+SMALL = ("robo-easy", 3, 4)
+"""task, runs, episodes: a job whose bytes follow the kernels (native ones differ: the test below),
+and the lockstep cell tests/test_study_embedded.py trains on the embedded Ray under OUTER."""
 
 
 def cli_csv(out, **env: str) -> bytes:
@@ -91,9 +92,10 @@ def cli_csv(out, **env: str) -> bytes:
 
 
 def test_kernel_settings_in_the_outer_environment_change_no_byte_of_a_job(tmp_path):
-    """In the CLI, in a study job on the embedded Ray and in a notebook job: a pinned job's CSV is
-    this process's (pinned) bytes whatever the shell says, where native kernels would differ."""
-    from study_helpers import ROOT, one_process, study_file
+    """In the CLI and in a notebook job: a pinned job's CSV is this process's (pinned) bytes
+    whatever the shell says, where native kernels would differ. (A study job on the embedded Ray
+    under the same shell: tests/test_study_embedded.py, whose lockstep cell is this job.)"""
+    from study_helpers import ROOT, one_process
 
     from oymb.experiments.result_files import csv_bytes
 
@@ -102,13 +104,6 @@ def test_kernel_settings_in_the_outer_environment_change_no_byte_of_a_job(tmp_pa
     pinned = csv_bytes(one_process(config))
     assert cli_csv(tmp_path / "native", OYMB_KERNELS="native", **OUTER) != pinned  # they matter
     assert cli_csv(tmp_path / "cli", **OUTER) == pinned
-
-    path = study_file(tmp_path, f'[cells.c]\ntask = "{task}"\nruns = {runs}\nepisodes = {episodes}\n')
-    study = subprocess.run([sys.executable, "-m", "oymb", "study", str(path), "--out", str(tmp_path / "s")],
-                           capture_output=True, text=True, env={**CLEAN, **OUTER}, timeout=600)
-    assert study.returncode == 0, study.stderr
-    frame = pd.read_csv(tmp_path / "s" / "c" / "c.csv.gz")[list(one_process(config).columns)]
-    assert csv_bytes(frame) == pinned
 
     notebook = subprocess.run([sys.executable, "-m", "papermill", "--no-progress-bar", "-k", "python3",
                                str(ROOT / "notebooks" / "task.ipynb"), str(tmp_path / "task.ipynb"),

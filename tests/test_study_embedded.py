@@ -28,9 +28,15 @@ STUDY = (
 
 
 def test_a_study_runs_lockstep_and_sb3_cells_on_embedded_ray_and_a_rerun_does_nothing(tmp_path):
+    """Run from a shell holding other kernel settings than the pinned ones (test_kernels' OUTER,
+    under which native kernels change the easy cell's bytes): each cell still gives the rows
+    this (pinned) process makes."""
+    from test_kernels import CLEAN, OUTER, SMALL
+
+    assert SMALL == ("robo-easy", 3, 4)  # the easy cell, whose native bytes test_kernels shows differ
     path, out = study_file(tmp_path, STUDY), tmp_path / "s"
     command = [sys.executable, "-m", "oymb", "study", str(path), "--out", str(out), "--chunk-runs", "2"]
-    first = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    first = subprocess.run(command, capture_output=True, text=True, timeout=600, env={**CLEAN, **OUTER})
     assert first.returncode == 0, first.stderr
     jobs = sorted(p for p in out.glob("jobs/*/*.csv.gz") if ".diagnostics" not in p.name)
     assert jobs and all(p.with_name(p.name.replace(".csv", ".diagnostics.csv")).exists() for p in jobs)
