@@ -259,6 +259,22 @@ def test_a_study_that_would_take_another_ones_target_job_or_record_gets_no_rules
         rules(folder)
 
 
+def test_a_study_naming_an_unknown_variant_gets_one_line_and_no_rules(tmp_path):
+    """make's rules and code files come from one run of studies.py: a cell naming a variant the
+    registry lacks stops it with one line naming the study, before any rule is written."""
+    folder = tmp_path / "studies"
+    folder.mkdir()
+    (folder / "new.toml").write_text('[study]\nkind = "pilot"\nrecord = "data/new"\n\n'
+                                     '[cells.a]\ntask = "bitflip-8"\nvariants = ["her", "nope"]\n')
+    made = tmp_path / "build" / "studies.mk"
+    script = ROOT / "oymb" / "experiments" / "studies.py"
+    done = subprocess.run([sys.executable, str(script), "rules", str(made)], cwd=tmp_path,
+                          capture_output=True, text=True)
+    assert done.returncode == 2 and not made.exists()
+    assert done.stderr.count("\n") == 1
+    assert "new.toml: unknown variant 'nope'; expected one of:" in done.stderr
+
+
 def test_readme_lists_every_study_as_the_studies_command_writes_it():
     listed = subprocess.run([sys.executable, "-m", "oymb", "studies"], cwd=ROOT, capture_output=True,
                             text=True, check=True).stdout

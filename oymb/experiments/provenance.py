@@ -6,14 +6,11 @@ what that imports. The registry's file (``oymb/core/variants.py``) is hashed ent
 never whole, and the trainer imports no sampler, so adding or changing one variant leaves every
 other variant's results as they were (docs/design.md, "Adding a sampler").
 
-Run as a script it writes, for the Makefile, a *code file*: one line per source of a job's code
+``write_code_file`` writes, for the Makefile, a *code file*: one line per source of a job's code
 with its SHA-256 and one per variant entry, rewritten only when they change, so a notebook job
-that reads it reruns exactly when its code does::
-
-    python oymb/experiments/provenance.py FILE [--entries] [VARIANT ...] [--study STUDY.toml ...]
-
-(no variants: every registered one; ``--entries``: their registry entries only). That path
-imports nothing but the standard library.
+that reads it reruns exactly when its code does. ``oymb/experiments/studies.py rules`` writes
+every one make reads, loading this file by its path: that path imports nothing but the
+standard library.
 """
 
 from __future__ import annotations
@@ -231,24 +228,3 @@ def provenance() -> dict:
         "kernels": kernel_settings(),
     }
 
-
-def main(argv: list[str]) -> int:
-    if not argv or argv[0].startswith("-"):
-        print("usage: provenance.py FILE [--entries] [VARIANT ...] [--study STUDY.toml ...]", file=sys.stderr)
-        return 2
-    path, rest = Path(argv[0]), argv[1:]
-    entries_only = "--entries" in rest
-    rest = [a for a in rest if a != "--entries"]
-    studies = [rest[i + 1] for i, a in enumerate(rest) if a == "--study"]
-    named = [a for i, a in enumerate(rest) if a != "--study" and (i == 0 or rest[i - 1] != "--study")]
-    variants = tuple(dict.fromkeys(named + [v for s in studies for v in study_variants(s)])) or None
-    try:
-        sys.stdout.write(f"{write_code_file(path, variants, entries_only)}\n")
-    except ValueError as e:
-        print(e, file=sys.stderr)
-        return 2
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))

@@ -439,10 +439,11 @@ def write_rules(path: Path, folder: Path | str = "studies") -> Path:
     return path
 
 
-GENERAL_CODE_FILES = {"lockstep-paper": ("her", "oymb"), "lockstep-all": None,
-                      "entries-paper": ("her", "oymb")}
-"""The Makefile's own code files: the paper pipeline's training code (its variants), any lockstep
-job's (the smoke study's) and the paper's registry entries alone (what its report names)."""
+GENERAL_CODE_FILES = {"lockstep-paper": (("her", "oymb"), False), "lockstep-all": (None, False),
+                      "entries-paper": (("her", "oymb"), True)}
+"""The Makefile's own code files, each (variants, their registry entries alone): the paper
+pipeline's training code, any lockstep job's (the smoke study's) and the paper's registry entries
+(what its report names)."""
 
 
 def write_code_files(folder: Path | str = "studies", out: Path | str = "build/code") -> list[Path]:
@@ -455,21 +456,24 @@ def write_code_files(folder: Path | str = "studies", out: Path | str = "build/co
     provenance = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(provenance)  # as a script does: the standard library only
     out = Path(out)
-    written = [provenance.write_code_file(out / f"{name}.txt", variants, name.startswith("entries"))
-               for name, variants in GENERAL_CODE_FILES.items()]
+    written = [provenance.write_code_file(out / f"{name}.txt", variants, entries_only)
+               for name, (variants, entries_only) in GENERAL_CODE_FILES.items()]
     folder = Path(folder)
     for h in study_headers(folder) if folder.is_dir() else ():
         if h.target != PIPELINE:
-            written.append(provenance.write_code_file(out / f"{h.target}.txt",
+            try:
+                written.append(provenance.write_code_file(out / f"{h.target}.txt",
                                                           provenance.study_variants(h.path) or None))
+            except ValueError as e:  # an unknown variant: one line, naming the study
+                raise StudyHeaderError(f"{h.path}: {e}") from None
     return written
 
 
 def main(argv: list[str]) -> int:
     try:
         if len(argv) == 2 and argv[0] == "rules":
+            write_code_files(out=Path(argv[1]).parent / "code")  # first: a bad study writes no rules
             print(write_rules(Path(argv[1])))
-            write_code_files(out=Path(argv[1]).parent / "code")
             return 0
         if argv == ["list"]:
             print(listing(), end="")
